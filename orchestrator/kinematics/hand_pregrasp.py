@@ -1,0 +1,304 @@
+"""Hand pregrasp (the paper's Algorithm 2): palm placement and finger joints reaching 3 contacts.
+
+Geometry: the TCP axis (palm Z) passes through the contact triangle's centroid C_T, normal to the
+triangle, the palm on the outside; TCP = C_T + L * n_out. Each finger must put its tip hemisphere
+centre at contact + R * outward normal. Unknowns: which finger takes which contact (finger 3
+opposes fingers 1 and 2: 6 assignments), the rotation psi of the hand about its axis, the distance
+L, the spread q_M4 and the three finger counts q_M1..q_M3 (inner = q/125 deg, outer = q/375 deg).
+
+Joint error of a finger: its exact inverse kinematics (own spread, independent inner and outer
+joints) against the joints the counts command (shared spread, finger 3 unspread, outer = inner/3);
+the largest of the three differences. A solution is accepted when every finger's error is under
+2 degrees (the paper's criterion). The spread errors depend on psi only; for each assignment psi
+is searched on a 1-degree grid, then L on a 1 mm grid, then both are refined together.
+"""
+
+from __future__ import annotations
+
+import itertools
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+import pinocchio as pin
+from scipy.optimize import minimize
+
+from ..errors import InputError
+from . import coupling, hand
+from .frames import frame_from_z, inverse_transform_points, transform_points
+
+ACCEPT_ERROR = math.radians(2.0)
+PALM_CLEARANCE = 0.005  # m between the palm plane and the object when object points are given
+L_RANGE = (0.0, 0.20)  # m, TCP to triangle centroid
+_TIP_REACH = hand.AW + hand.A1 + hand.A2 + math.hypot(hand.A3, hand.D3)  # farthest tip from the palm axis
+
+
+@dataclass(frozen=True)
+class HandPregrasp:
+    """Result of :func:`solve_hand_pregrasp`; frames and lengths in the object frame, m and rad.
+
+    ``q_m``: motor counts q_M1..q_M4 (floats; round for the controller). ``joints``: the joint angles
+    the counts command. ``tcp``: TCP pose (palm centre on the finger base plane, Z toward the object).
+    ``assignment[k]``: index of the input contact taken by finger k+1. ``contacts``, ``normals``,
+    ``targets`` (tip centre goals) are ordered by finger. ``joint_error`` (rad) and ``tip_error`` (m)
+    per finger. ``reason`` says why not when ``ok`` is False (the fields then hold the best attempt).
+    """
+
+    ok: bool
+    q_m: tuple[float, float, float, float]
+    joints: coupling.HandJoints
+    tcp: pin.SE3
+    distance: float
+    psi: float
+    assignment: tuple[int, int, int]
+    contacts: np.ndarray
+    normals: np.ndarray
+    targets: np.ndarray
+    joint_error: tuple[float, float, float]
+    tip_error: tuple[float, float, float]
+    tip_radius: float
+    reason: str = ""
+    details: dict = field(default_factory=dict, compare=False)
+
+    def tips(self) -> np.ndarray:
+        """Tip hemisphere centres reached by the commanded joints, object frame (3, 3) m."""
+        return transform_points(self.tcp, hand.tips_tcp(self.joints))
+
+
+def check_contacts(points, normals, *, source: str | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """Validate 3 contact points (m) and outward normals; returns arrays with unit normals."""
+    try:
+        p = np.asarray(points, dtype=float).reshape(3, 3)
+        n = np.asarray(normals, dtype=float).reshape(3, 3)
+    except (TypeError, ValueError):
+        raise InputError("expected 3 contact points and 3 normals of 3 numbers each", source=source,
+                         field="points/normals") from None
+    if not (np.all(np.isfinite(p)) and np.all(np.isfinite(n))):
+        raise InputError("contact points and normals must be finite", source=source, field="points/normals")
+    norms = np.linalg.norm(n, axis=1)
+    if np.any(norms < 1e-9):
+        raise InputError(f"normal {int(np.argmin(norms)) + 1} has zero length", source=source, field="normals")
+    area2 = np.linalg.norm(np.cross(p[1] - p[0], p[2] - p[0]))
+    if area2 < 1e-8:  # twice the area, m^2: about 0.1 mm wide triangles of 10 cm sides
+        raise InputError("the 3 contact points are (nearly) collinear: no grasp plane", source=source, field="points")
+    return p, n / norms[:, None]
+
+
+def grasp_axis(points: np.ndarray, normals: np.ndarray, *, center=None, up=(0.0, 0.0, 1.0)) -> tuple[np.ndarray, np.ndarray]:
+    """(C_T, n_out): the centroid and the triangle normal on the side the palm comes from.
+
+    The side is the one the contact normals lean to; if they do not (contacts around an equator),
+    the side of C_T away from ``center`` (the object's centre); if C_T is at the centre, ``up``.
+    """
+    c_t = points.mean(axis=0)
+    n = np.cross(points[1] - points[0], points[2] - points[0])
+    n /= np.linalg.norm(n)
+    for cue in (normals.sum(axis=0), None if center is None else c_t - np.asarray(center, float), np.asarray(up, float)):
+        if cue is not None and abs(float(np.dot(cue, n))) > 1e-6:
+            return c_t, n * math.copysign(1.0, float(np.dot(cue, n)))
+    return c_t, n
+
+
+def _planar_ik_np(rho, h):
+    """Vectorised :func:`hand.planar_ik`: (inner, outer, reach gap m); NaN angles where out of reach."""
+    x, y = rho - hand.A1, h
+    tl = math.hypot(hand.A3, hand.D3)
+    dist = np.hypot(x, y)
+    c = (dist ** 2 - hand.A2 ** 2 - tl ** 2) / (2 * hand.A2 * tl)
+    gap = np.maximum(0.0, np.maximum(dist - (hand.A2 + tl), abs(hand.A2 - tl) - dist))
+    with np.errstate(invalid="ignore"):
+        gamma = np.arccos(np.where(np.abs(c) <= 1.0, c, np.nan))
+    inner = np.arctan2(y, x) - np.arctan2(tl * np.sin(gamma), hand.A2 + tl * np.cos(gamma)) - hand.PHI2
+    outer = gamma - hand.PHI3 - math.atan2(hand.D3, hand.A3)
+    return inner, outer, gap
+
+
+def _wrap(a):
+    return (np.asarray(a) + np.pi) % (2 * np.pi) - np.pi
+
+
+def _finger_exact(k: int, t: np.ndarray):
+    """Exact spread, signed rho, h of finger k for targets t (..., 3) in the TCP frame."""
+    b = hand.finger_base(k)
+    dx, dy = t[..., 0] - b[0], t[..., 1] - b[1]
+    phi = np.arctan2(dy, dx)
+    r = np.hypot(dx, dy)
+    # phi = r_k*Theta - (pi/2)*j_k; finger 3 (r = 0) has no spread: its "spread" is the plane error.
+    if hand.R_SIGN[k] == 0:
+        theta = _wrap(phi - math.pi / 2)
+    else:
+        theta = _wrap(hand.R_SIGN[k] * (phi + (math.pi / 2) * hand.J_SIGN[k]))
+    # the target may also be reached across the spread axis (rho < 0) with the opposite direction
+    theta_back = _wrap(theta + math.pi)
+    use_back = np.abs(theta_back - np.clip(theta_back, 0, math.pi)) < np.abs(theta - np.clip(theta, 0, math.pi)) \
+        if hand.R_SIGN[k] != 0 else np.abs(theta_back) < np.abs(theta)
+    theta = np.where(use_back, theta_back, theta)
+    rho = np.where(use_back, -r, r)
+    return theta, rho, t[..., 2]
+
+
+def _errors(targets_tcp0: np.ndarray, psi, L, coupled: bool = True):
+    """Per-finger error breakdown for hand rotations psi and distances L (broadcast arrays).
+
+    ``targets_tcp0``: (3, 3) tip goals, finger-ordered, in the psi = 0, L = 0 TCP frame.
+    Returns dict of arrays (..., 3): spread, inner, outer errors (rad), commanded inner (rad),
+    common spread (rad), reach gap (m).
+    """
+    psi = np.asarray(psi, float)[..., None]
+    L = np.asarray(L, float)[..., None]
+    c, s = np.cos(psi), np.sin(psi)
+    x0, y0, z0 = targets_tcp0[:, 0], targets_tcp0[:, 1], targets_tcp0[:, 2]
+    t = np.stack(np.broadcast_arrays(c * x0 + s * y0, -s * x0 + c * y0, z0 + L), -1)  # R_z(psi)^T, shifted
+    thetas, rhos, hs = zip(*(_finger_exact(k, t[..., k, :]) for k in range(3)))
+    theta = np.stack(thetas, -1)
+    common = np.clip(0.5 * (theta[..., 0] + theta[..., 1]), *coupling.SPREAD_RANGE)
+    cmd_spread = np.stack([common, common, np.zeros_like(common)], -1)
+    e_spread = np.abs(theta - cmd_spread)
+    inner, outer, gap = _planar_ik_np(np.stack(rhos, -1), np.stack(hs, -1))
+    if coupled:  # the minimax compromise between inner and 3 * outer (both errors equal)
+        cmd_inner = np.clip(0.75 * (inner + outer), *coupling.INNER_RANGE)
+        cmd_outer = cmd_inner / 3.0
+    else:
+        cmd_inner = np.clip(inner, *coupling.INNER_RANGE)
+        cmd_outer = np.clip(outer, 0.0, hand.OUTER_LIMIT)
+    e_inner = np.abs(inner - cmd_inner)
+    e_outer = np.abs(outer - cmd_outer)
+    total = np.fmax(e_spread, np.fmax(e_inner, e_outer))
+    total = np.where(np.isnan(inner), np.inf, total)
+    # the search minimises the worst finger; with independent joints many L are exact, so it also
+    # prefers the one closest to the free-motion coupling (the weight only breaks near-ties)
+    cost = np.max(total, axis=-1)
+    if not coupled:
+        cost = cost + 0.05 * np.nan_to_num(np.max(np.abs(cmd_outer - cmd_inner / 3.0), axis=-1))
+    return {"total": total, "cost": cost, "spread": e_spread, "inner": e_inner, "outer": e_outer, "cmd_inner": cmd_inner,
+            "cmd_outer": cmd_outer, "common": common, "gap": gap}
+
+
+def _l_min(c_t, n_out, object_points) -> float:
+    """Smallest L keeping every object point at least PALM_CLEARANCE in front of the palm plane."""
+    if object_points is None:
+        return L_RANGE[0]
+    ext = float(np.max((np.asarray(object_points, float) - c_t) @ n_out))
+    return max(L_RANGE[0], ext + PALM_CLEARANCE)
+
+
+def solve_hand_pregrasp(points, normals, *, tip_radius: float = hand.TIP_RADIUS, object_points=None,
+                        center=None, up=(0.0, 0.0, 1.0), accept: float = ACCEPT_ERROR,
+                        coupled: bool = True) -> HandPregrasp:
+    """Algorithm 2 for 3 contacts (m) and outward normals in the object frame.
+
+    ``object_points``: optional (N, 3) points of the object (mesh nodes, m) the palm must stay clear of;
+    without them the palm may be placed inside the object. ``center``/``up`` pick the palm side when
+    the normals do not (see :func:`grasp_axis`). ``coupled``: True (default) holds every outer joint at
+    a third of its inner joint, as the counts command in free motion, so ``q_m`` reproduces ``joints``;
+    False solves inner and outer independently (the finger reaches its goal exactly, the outer joint is
+    then ahead of or behind the coupling by ``details['coupling_offset']``, a state the real hand reaches
+    only through a TorqueSwitch breakaway). Never raises for an unreachable grasp: look at ``ok``.
+    """
+    if not (0.0 < tip_radius < 0.05):
+        raise InputError(f"tip radius {tip_radius * 1000:g} mm is outside (0, 50) mm", field="tip_radius")
+    p, n = check_contacts(points, normals)
+    if center is None and object_points is not None:
+        center = np.asarray(object_points, float).mean(axis=0)
+    c_t, n_out = grasp_axis(p, n, center=center, up=up)
+    base = frame_from_z(c_t, -n_out)  # psi = 0 palm frame at C_T (L = 0)
+    targets = p + tip_radius * n
+    t0_all = inverse_transform_points(base, targets)  # (3, 3), rows: input contacts
+    l_lo = _l_min(c_t, n_out, object_points)
+    psi_grid = np.radians(np.arange(0.0, 360.0, 1.0))
+    l_grid = np.arange(l_lo, L_RANGE[1] + 1e-9, 0.001)
+
+    best = None
+    for perm in itertools.permutations(range(3)):
+        t0 = t0_all[list(perm)]
+        # spread and plane errors do not depend on L: pick psi first
+        e = _errors(t0, psi_grid, 0.1, coupled)
+        spread_err = np.max(e["spread"], axis=-1)
+        for i in np.argsort(spread_err)[:2]:
+            if spread_err[i] > max(4 * accept, math.radians(10)):
+                continue
+            ee = _errors(t0, psi_grid[i], l_grid, coupled)
+            j = int(np.argmin(ee["cost"]))
+            x0 = np.array([psi_grid[i], l_grid[j]])
+
+            def cost(x, t0=t0):
+                if not (l_lo <= x[1] <= L_RANGE[1]):
+                    return 1e3 + abs(x[1])
+                v = float(_errors(t0, x[0], x[1], coupled)["cost"])
+                return v if math.isfinite(v) else 1e3
+            res = minimize(cost, x0, method="Nelder-Mead",
+                           options={"xatol": 1e-6, "fatol": 1e-7, "initial_simplex": [x0, x0 + [0.01, 0], x0 + [0, 0.002]]})
+            x = res.x if res.fun <= cost(x0) else x0
+            score = cost(x)
+            if best is None or score < best[0]:
+                best = (score, perm, float(x[0]), float(x[1]))
+    if best is None:  # no assignment even gets the spreads within 10 deg
+        return _unreachable_plane(p, n, c_t, n_out, base, targets, t0_all, tip_radius, psi_grid, coupled)
+    return _result(best[1], best[2], best[3], p, n, base, targets, t0_all, tip_radius, accept, l_lo, coupled)
+
+
+def _result(perm, psi, L, p, n, base, targets, t0_all, tip_radius, accept, l_lo, coupled) -> HandPregrasp:
+    perm = tuple(int(i) for i in perm)
+    t0 = t0_all[list(perm)]
+    e = _errors(t0, psi, L, coupled)
+    cmd_inner = np.nan_to_num(e["cmd_inner"], nan=0.0)
+    cmd_outer = np.nan_to_num(e["cmd_outer"], nan=0.0)
+    joints = coupling.HandJoints(spread=float(e["common"]), inner=tuple(float(v) for v in cmd_inner),
+                                 outer=tuple(float(v) for v in cmd_outer))
+    q_m = tuple(coupling.inner_to_counts(v) for v in joints.inner) + (coupling.spread_to_counts(joints.spread),)
+    tcp = base * pin.SE3(pin.utils.rotate("z", psi), np.array([0.0, 0.0, -L]))
+    tips = transform_points(tcp, hand.tips_tcp(joints))
+    tip_err = tuple(float(v) for v in np.linalg.norm(tips - targets[list(perm)], axis=1))
+    jerr = tuple(float(v) for v in e["total"])
+    ok = all(v < accept for v in jerr)
+    reason = ""
+    if not ok:
+        k = int(np.argmax(jerr))
+        if not math.isfinite(jerr[k]):
+            reason = (f"finger {k + 1} cannot reach its contact (point {perm[k] + 1}): tip target "
+                      f"{float(e['gap'][k]) * 1000:.1f} mm outside its workspace")
+        else:
+            reason = (f"finger {k + 1} (contact {perm[k] + 1}) misses by {math.degrees(jerr[k]):.2f} deg "
+                      f"> {math.degrees(accept):g} deg (spread {math.degrees(float(e['spread'][k])):.2f}, "
+                      f"inner {math.degrees(float(e['inner'][k])):.2f}, outer {math.degrees(float(e['outer'][k])):.2f} deg; "
+                      f"tip centre {tip_err[k] * 1000:.1f} mm from its target)")
+        if abs(L - l_lo) < 1e-4 and l_lo > L_RANGE[0]:
+            reason += f"; the palm is as close as the object allows (L = {L * 1000:.1f} mm)"
+    order = list(perm)
+    return HandPregrasp(ok=ok, q_m=q_m, joints=joints, tcp=tcp, distance=float(L), psi=float(psi) % (2 * math.pi),
+                        assignment=perm, contacts=p[order], normals=n[order], targets=targets[order],
+                        joint_error=jerr, tip_error=tip_err, tip_radius=tip_radius, reason=reason,
+                        details={"L_min": l_lo, "coupled": coupled,
+                                 "coupling_offset": tuple(float(o - i / 3.0) for i, o in zip(cmd_inner, cmd_outer))})
+
+
+def _unreachable_plane(p, n, c_t, n_out, base, targets, t0_all, tip_radius, psi_grid, coupled) -> HandPregrasp:
+    best = None
+    for perm in itertools.permutations(range(3)):
+        e = _errors(t0_all[list(perm)], psi_grid, 0.1)
+        s = np.max(e["spread"], axis=-1)
+        i = int(np.argmin(s))
+        if best is None or s[i] < best[0]:
+            best = (s[i], perm, psi_grid[i], np.argmax(e["spread"][i]))
+    res = _result(best[1], best[2], 0.1, p, n, base, targets, t0_all, tip_radius, ACCEPT_ERROR, 0.0, coupled)
+    reason = (f"no hand rotation puts the contacts in the finger planes: finger {int(best[3]) + 1} is off its "
+              f"plane (or the spread of fingers 1 and 2 is asymmetric) by {math.degrees(best[0]):.1f} deg")
+    return HandPregrasp(**{**res.__dict__, "ok": False, "reason": reason})
+
+
+def hand_can_reach(points, normals, *, tip_radius: float = hand.TIP_RADIUS, object_points=None,
+                   coupled: bool = True) -> bool:
+    """Conservative reach predicate for filtering grasp triangles: True only if the full solver accepts.
+
+    Cheap necessary checks (tip goals within the hand's reach of the palm axis) reject most triangles
+    in microseconds; the others run :func:`solve_hand_pregrasp` (about 50-100 ms)."""
+    try:
+        p, n = check_contacts(points, normals)
+    except InputError:
+        return False
+    c_t, n_out = grasp_axis(p, n)
+    t = p + tip_radius * n - c_t
+    radial = np.linalg.norm(t - np.outer(t @ n_out, n_out), axis=1)
+    if np.any(radial > _TIP_REACH):
+        return False
+    return solve_hand_pregrasp(p, n, tip_radius=tip_radius, object_points=object_points, coupled=coupled).ok
