@@ -28,6 +28,7 @@ import hashlib
 import math
 import os
 import threading
+import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -48,6 +49,7 @@ __all__ = [
     "MIN_DIHEDRAL_DEG",
     "PAPER_OBJECTS",
     "MeshError",
+    "MeshWarning",
     "MeshQuality",
     "TetMesh",
     "boundary_faces",
@@ -74,6 +76,8 @@ _SEARCH_MAX_RUNS = 16
 #: Objects bigger than this (m) are almost certainly given in mm by mistake.
 _MAX_OBJECT_SIZE = 2.0
 _MIN_OBJECT_SIZE = 1e-3
+#: Relative volume error beyond which a MeshWarning says the mesh is too coarse for the shape.
+COARSE_VOLUME_ERROR = 0.10
 #: Quantum of the content hash (m).
 _HASH_QUANTUM = 1e-12
 
@@ -82,6 +86,10 @@ _GMSH_LOCK = threading.Lock()
 
 class MeshError(InputError):
     """A mesh that cannot be made or used: bad file, open surface, degenerate tets, unreachable size."""
+
+
+class MeshWarning(UserWarning):
+    """A mesh that was made but approximates the solid poorly (volume off by more than 10 %)."""
 
 
 # --------------------------------------------------------------------------------------------------
@@ -313,9 +321,10 @@ class TetMesh:
         (barycentric lumping; they sum to the surface area). Order of ``surface_nodes()``."""
         return self._scatter_to_surface(self.surface_face_areas() / 3.0)
 
-    def node_masses(self, density) -> np.ndarray:
+    def node_masses(self, density, *, total_mass: float | None = None) -> np.ndarray:
         """(N,) lumped masses, kg: each tet's mass (density x volume) split equally on its 4 nodes.
-        ``density`` in kg/m^3, a scalar or one value per tet."""
+        ``density`` in kg/m^3, a scalar or one value per tet. With ``total_mass`` (kg) the masses are
+        scaled to sum to it (e.g. density x exact volume: a curved solid's mesh is a few % short)."""
         rho = np.broadcast_to(np.asarray(density, dtype=np.float64), (len(self.tets),))
         if not np.all(np.isfinite(rho)) or np.any(rho <= 0):
             raise InputError(f"density must be positive and finite (kg/m^3), got {density!r}", field="density")
@@ -323,6 +332,10 @@ class TetMesh:
         share = rho * self.volumes() / 4.0
         for k in range(4):
             np.add.at(m, self.tets[:, k], share)
+        if total_mass is not None:
+            if not (math.isfinite(total_mass) and total_mass > 0):
+                raise InputError(f"total_mass must be positive (kg), got {total_mass!r}", field="total_mass")
+            m *= total_mass / m.sum()
         return m
 
     def center_of_mass(self, density=1.0) -> np.ndarray:
@@ -500,7 +513,9 @@ def _resolve_size(build, volume, where, name, exact, target_nodes, edge_length, 
         if (size / h) ** 3 > 2e5:
             raise MeshError(f"edge_length {h:.4g} m would make about {int((size / h) ** 3)} nodes; "
                             "that is far too many for a Modelica model", source=where, field="edge_length")
-        return _mesh_at_size(build, h, where, name, exact)
+        mesh = _mesh_at_size(build, h, where, name, exact)
+        _warn_if_coarse(mesh)
+        return mesh
     target = default_nodes if target_nodes is None else target_nodes
     if isinstance(target, bool) or not isinstance(target, (int, np.integer)) or target < 8:
         raise MeshError(f"target_nodes must be an integer >= 8, got {target!r}", source=where, field="target_nodes")
@@ -512,17 +527,17 @@ def _resolve_size(build, volume, where, name, exact, target_nodes, edge_length, 
     too_fine = too_coarse = None  # largest h with too many nodes, smallest h with too few
     best: tuple[float, TetMesh] | None = None
     tried: dict[float, TetMesh] = {}
+    failure: MeshError | None = None
     for _ in range(_SEARCH_MAX_RUNS):
         key = float(np.float64(h))
         mesh = tried.get(key)
         if mesh is None:
             try:
                 mesh = _mesh_at_size(build, key, where, name, exact)
-            except MeshError:
-                if best is None and too_coarse is None:
-                    h *= 0.8  # too coarse for gmsh: refine
-                    continue
-                raise
+            except MeshError as exc:  # gmsh failed or made a degenerate tet at this size: nudge it
+                failure = exc
+                h = key * (0.8 if best is None else 0.97)
+                continue
             tried[key] = mesh
         n = len(mesh.nodes)
         err = abs(n - target) / target
@@ -540,11 +555,21 @@ def _resolve_size(build, volume, where, name, exact, target_nodes, edge_length, 
             h = math.sqrt(too_fine * too_coarse)
         else:
             h = key * (n / target) ** 0.4
+    if best is None and failure is not None:
+        raise failure
     if best is None or best[0] > NODE_COUNT_TOLERANCE:
         got = "no mesh" if best is None else f"{len(best[1].nodes)} nodes at best"
         raise MeshError(f"cannot reach {target} nodes within {NODE_COUNT_TOLERANCE:.0%} ({got})", source=where,
                         field="target_nodes")
+    _warn_if_coarse(best[1])
     return best[1]
+
+
+def _warn_if_coarse(mesh: TetMesh) -> None:
+    err = mesh.quality().volume_error
+    if err is not None and abs(err) > COARSE_VOLUME_ERROR:
+        warnings.warn(f"{mesh.name}: the {len(mesh.nodes)}-node mesh has {err:+.1%} volume vs the exact solid; "
+                      "it is too coarse for this shape (ask for more nodes)", MeshWarning, stacklevel=4)
 
 
 # --------------------------------------------------------------------------------------------------
@@ -753,3 +778,46 @@ def mesh_file(path, *, scale: float = 1e-3, target_nodes: int | None = None,
 
     name = Path(path).stem
     return _resolve_size(build, volume, src, name, volume, target_nodes, edge_length, DEFAULT_FILE_NODES)
+
+
+# --------------------------------------------------------------------------------------------------
+# Report: python -m orchestrator.meshing [sphere|cube|cylinder|FILE ...] [--nodes N] [--edge M]
+# --------------------------------------------------------------------------------------------------
+
+
+def _main(argv: list[str] | None = None) -> int:
+    import argparse
+    import time
+
+    parser = argparse.ArgumentParser(prog="python -m orchestrator.meshing",
+                                     description="Mesh the paper's objects or surface files and print the quality.")
+    parser.add_argument("objects", nargs="*", default=list(PAPER_OBJECTS),
+                        help="sphere, cube, cylinder (paper dimensions) or mesh files (default: the three)")
+    parser.add_argument("--nodes", type=int, default=None, help="target node count")
+    parser.add_argument("--edge", type=float, default=None, help="target edge length, mm")
+    parser.add_argument("--scale", type=float, default=1e-3, help="metres per file unit (default 1e-3: mm)")
+    parser.add_argument("--save", metavar="DIR", default=None, help="write each mesh as DIR/<name>.npz")
+    args = parser.parse_args(argv)
+    edge = None if args.edge is None else args.edge * 1e-3
+    for obj in args.objects:
+        t0 = time.perf_counter()
+        try:
+            if obj in PAPER_OBJECTS:
+                shape, dims, n = PAPER_OBJECTS[obj]
+                nodes = args.nodes if (args.nodes is not None or edge is not None) else n
+                mesh = mesh_primitive(shape, dims, target_nodes=nodes, edge_length=edge)
+            else:
+                mesh = mesh_file(obj, scale=args.scale, target_nodes=args.nodes, edge_length=edge)
+        except MeshError as exc:
+            print(f"error: {exc}")
+            return 2
+        dt = time.perf_counter() - t0
+        print(f"{mesh.name}: {mesh.quality().summary()}; {dt:.2f} s; hash {mesh.content_hash()[:16]}")
+        if args.save:
+            Path(args.save).mkdir(parents=True, exist_ok=True)
+            mesh.save_npz(Path(args.save) / f"{mesh.name}.npz")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(_main())

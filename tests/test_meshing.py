@@ -344,3 +344,41 @@ def test_quality_invariant_under_similarity(coords, scale, angle):
     assert aspect_ratios(moved, tets)[0] == pytest.approx(rho, rel=1e-6)
     assert np.allclose(np.sort(dihedral_angles(moved, tets)[0]), np.sort(dihedral_angles(nodes, tets)[0]), atol=1e-7)
     assert signed_volumes(moved, tets)[0] == pytest.approx(scale**3 * vol, rel=1e-9)
+
+
+# ---- other topologies, coarse warning, total mass ------------------------------------------------
+
+
+def test_torus_genus_one_and_coarse_warning():
+    from orchestrator.meshing import MeshWarning
+
+    torus = DATA / "torus.stl"
+    with pytest.warns(MeshWarning, match="too coarse"):
+        mesh_file(torus, target_nodes=100)  # ~ -24 % volume: the tube is barely 2 tets thick
+    m = mesh_file(torus, target_nodes=300)
+    assert abs(m.quality().volume_error) < 0.10
+    f = m.surface_faces
+    n_surface_edges = len(np.unique(np.sort(f[:, [[0, 1], [1, 2], [2, 0]]].reshape(-1, 2), axis=1), axis=0))
+    assert len(m.surface_nodes()) - n_surface_edges + len(f) == 0  # closed surface of genus 1
+    centroids = m.nodes[f].mean(axis=1)
+    flux = np.sum(m.surface_face_areas() * np.einsum("ij,ij->i", m.surface_face_normals(), centroids)) / 3
+    assert flux == pytest.approx(m.volume(), rel=1e-9)
+
+
+def test_total_mass_option(paper_meshes):
+    sphere = paper_meshes["sphere"]
+    rho = 30.0
+    exact_mass = rho * sphere.exact_volume
+    masses = sphere.node_masses(rho, total_mass=exact_mass)
+    assert masses.sum() == pytest.approx(exact_mass, rel=1e-12)
+    assert np.allclose(masses / sphere.node_masses(rho), exact_mass / (rho * sphere.volume()))
+
+
+def test_report_cli(capsys):
+    from orchestrator.meshing import _main
+
+    assert _main(["cube", "--nodes", "60"]) == 0
+    out = capsys.readouterr().out
+    assert "cube-80mm" in out and "edges (springs)" in out
+    assert _main([str(DATA / "open_box.stl")]) == 2
+    assert "not watertight" in capsys.readouterr().out
