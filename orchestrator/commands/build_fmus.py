@@ -1,0 +1,36 @@
+"""`softgrasp build-fmus`: regenerate the generated Modelica members and build fmus/*.fmu."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+
+def add_arguments(parser) -> None:
+    from ..fmu_build import DEFAULT_OPT
+    from ..library import FMU_DIR, LIBRARY_MODELS
+
+    parser.add_argument("models", nargs="*", default=list(LIBRARY_MODELS), help=f"models to build (default: {' '.join(LIBRARY_MODELS)})")
+    parser.add_argument("--out", type=Path, default=FMU_DIR, help="output folder (default: fmus/)")
+    parser.add_argument("--opt", default=DEFAULT_OPT, choices=["-O0", "-O1", "-O2"], help="gcc optimisation level")
+    parser.add_argument("--check", action="store_true", help="only report whether fmus/ is stale against modelica/")
+
+
+def run(args) -> int:
+    from ..errors import InputError
+    from ..library import LIBRARY_MODELS, build_library, stale_files, stale_fmus
+
+    unknown = [m for m in args.models if m not in LIBRARY_MODELS]
+    if unknown:
+        raise InputError(f"unknown model {unknown[0]!r}; choose from {', '.join(LIBRARY_MODELS)}", field="models")
+    if args.check:
+        files = stale_files()
+        fmus = stale_fmus(args.models, opt=args.opt)
+        for name in files:
+            print(f"stale generated Modelica: modelica/SoftGrasp/{name}")
+        for name, entries in fmus.items():
+            print(f"stale FMU: fmus/{name}.fmu ({', '.join(entries[:4])})")
+        print("fmus/ is up to date" if not (files or fmus) else "run `softgrasp build-fmus` and commit")
+        return 1 if (files or fmus) else 0
+    for r in build_library(args.out, args.models, opt=args.opt, progress=lambda n: print(f"building {n} ...", flush=True)):
+        print(f"  {r.fmu.name}: {r.modelica_lines} Modelica lines, {r.c_lines} C lines, codegen {r.codegen_s:.1f} s, gcc {r.opt} {r.compile_s:.1f} s")
+    return 0

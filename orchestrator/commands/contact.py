@@ -1,0 +1,43 @@
+"""`softgrasp contact`: the bundled single-contact indentation with the paper's foam."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+
+def add_arguments(parser) -> None:
+    parser.add_argument("--name", default="contact_indentation", help="result folder name under --results")
+    parser.add_argument("--results", type=Path, default=Path("results"), help="results root (default: results/)")
+    parser.add_argument("--fmu", type=Path, default=None, help="SingleContact FMU (default: fmus/SingleContact.fmu)")
+    parser.add_argument("--depth-mm", type=float, default=0.5, help="indentation depth [mm]")
+    parser.add_argument("--slide-mm", type=float, default=2.0, help="tangential slide after pressing [mm]")
+    parser.add_argument("--radius-mm", type=float, default=10.0, help="fingertip radius [mm]")
+    parser.add_argument("--E-MPa", type=float, default=4.928, dest="E_MPa", help="object Young's modulus [MPa] (paper's foam: 4.928)")
+    parser.add_argument("--nu", type=float, default=0.39, help="object Poisson's ratio (paper's foam: 0.39)")
+    parser.add_argument("--mu", type=float, default=0.5, help="friction coefficient")
+    parser.add_argument("--dt", type=float, default=1e-3, help="communication step [s]")
+
+
+def run(args) -> int:
+    from ..errors import InputError
+    from ..indentation import (FMU_NAME, ContactParameters, IndentationProfile, Material, STEEL,
+                               run_indentation, summarize, write_results)
+    from ..library import FMU_DIR
+
+    if args.depth_mm <= 0:
+        raise InputError(f"must be > 0, got {args.depth_mm}", field="--depth-mm")
+    if args.dt <= 0:
+        raise InputError(f"must be > 0, got {args.dt}", field="--dt")
+    params = ContactParameters(fingertip=STEEL, obj=Material(args.E_MPa * 1e6, args.nu), R=args.radius_mm * 1e-3, mu=args.mu)
+    params.check(source="command line")
+    profile = IndentationProfile(depth=args.depth_mm * 1e-3, slide=args.slide_mm * 1e-3)
+    fmu = args.fmu or FMU_DIR / FMU_NAME
+    trace = run_indentation(fmu, params, profile, dt=args.dt)
+    summary = summarize(trace, params, profile)
+    summary["fmu"] = str(Path(fmu).name)
+    files = write_results(trace, summary, params, args.results / args.name)
+    print(f"max normal force {summary['max_normal_force_N']:.3f} N at {summary['max_penetration_mm']:.3f} mm "
+          f"(K*delta^n = {summary['hertz_like_force_at_depth_N']:.3f} N); tangential force saturates at "
+          f"{summary['max_tangential_force_N']:.3f} N (mu*f_n = {summary['slip_limit_N']:.3f} N)")
+    print("wrote " + ", ".join(str(f) for f in files))
+    return 0

@@ -1,0 +1,213 @@
+"""Build FMI 3.0 FMUs (Model Exchange + Co-Simulation) from Modelica with rumoca 0.9.20 and gcc.
+
+Pipeline per model: Modelica text -> rumoca ``fmi3`` codegen (C sources + modelDescription.xml) ->
+``gcc`` shared library for x86_64-linux -> zip with ``sources/`` and ``sources/buildDescription.xml``
+so that the FMU stands alone (any C compiler rebuilds it from its sources, nothing refers to the
+building machine). Zips are deterministic: sorted entries, fixed timestamps and permissions, so a
+rebuild with the same toolchain gives the same bytes. Builds are cached by content hash
+(Modelica text, model name, generator and compiler versions, flags) under ``.cache/fmus/``.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+import re
+import shutil
+import subprocess
+import tempfile
+import time
+import zipfile
+from dataclasses import dataclass
+from pathlib import Path
+
+from .errors import BuildError
+
+RUMOCA_VERSION = "0.9.20"
+DEFAULT_OPT = "-O1"
+ZIP_DATE = (1980, 1, 1, 0, 0, 0)
+PLATFORM = "x86_64-linux"
+REPO_ROOT = Path(__file__).resolve().parent.parent
+LIBRARY_DIR = REPO_ROOT / "modelica" / "SoftGrasp"
+
+
+@dataclass(frozen=True)
+class BuildReport:
+    """What a build produced and what each stage cost (seconds)."""
+
+    model: str
+    fmu: Path
+    key: str
+    cached: bool
+    modelica_lines: int
+    c_lines: int
+    codegen_s: float
+    compile_s: float
+    opt: str
+
+
+# ----------------------------------------------------------------------------- library flattening
+
+def _read_package(directory: Path) -> list[str]:
+    """Class texts of a package directory (package.mo first, then package.order), `within` removed."""
+    pkg = (directory / "package.mo").read_text()
+    pkg = re.sub(r"^\s*within[^;]*;\s*", "", pkg, count=1)
+    order_file = directory / "package.order"
+    names = order_file.read_text().split() if order_file.exists() else []
+    for entry in sorted(directory.iterdir()):
+        stem = entry.stem if entry.suffix == ".mo" else entry.name
+        if entry.name != "package.mo" and (entry.suffix == ".mo" or (entry / "package.mo").exists()) and stem not in names:
+            names.append(stem)
+    members = []
+    for name in names:
+        if (directory / name / "package.mo").exists():
+            members.append("\n".join(_read_package(directory / name)))
+        else:
+            text = (directory / f"{name}.mo").read_text()
+            members.append(re.sub(r"^\s*within[^;]*;\s*", "", text, count=1))
+    # insert the members before the package's closing "end Name;" (after its annotation, if any)
+    head, tail = re.match(r"(?s)(.*?)(\n\s*(?:annotation\(.*\);\s*)?end\s+\w+\s*;\s*)$", pkg).groups()
+    return [head, *members, tail]
+
+
+def flatten_library(directory: Path = LIBRARY_DIR) -> str:
+    """The library as one standard single-file package (rumoca's codegen takes one file)."""
+    return "\n".join(_read_package(Path(directory))).strip() + "\n"
+
+
+# ----------------------------------------------------------------------------- toolchain
+
+def rumoca_version() -> str:
+    try:
+        from importlib.metadata import version
+
+        return version("rumoca")
+    except Exception:
+        return "missing"
+
+
+def gcc_version() -> str:
+    try:
+        return subprocess.run(["gcc", "-dumpfullversion"], capture_output=True, text=True, check=True).stdout.strip()
+    except (OSError, subprocess.CalledProcessError):
+        return "missing"
+
+
+def build_key(modelica: str, model: str, opt: str, generator_version: str) -> str:
+    h = hashlib.sha256()
+    for part in (modelica, model, opt, generator_version, rumoca_version(), gcc_version(), PLATFORM):
+        h.update(part.encode())
+        h.update(b"\0")
+    return h.hexdigest()
+
+
+def _codegen(modelica_file: Path, model: str, outdir: Path) -> None:
+    try:
+        import rumoca
+    except ImportError:
+        raise BuildError("rumoca is not installed: pip install 'rumoca==0.9.20' (see README)") from None
+    if rumoca_version() != RUMOCA_VERSION:
+        raise BuildError(f"rumoca {rumoca_version()} installed; only {RUMOCA_VERSION} has a working FMI 3.0 target")
+    try:
+        rumoca.Session().codegen_file(str(modelica_file), model, "fmi3", str(outdir))
+    except Exception as exc:
+        raise BuildError(f"rumoca failed on {model}: {exc}") from None
+
+
+def _compile(sources: list[Path], identifier: str, out: Path, opt: str, cwd: Path) -> None:
+    # Relative paths and no debug info: the binary names no directory of this machine.
+    cmd = ["gcc", "-shared", "-fPIC", opt, "-std=c99", "-w", "-ffile-prefix-map=" + str(cwd) + "=.",
+           "-Wl,--build-id=none", "-o", str(out.relative_to(cwd)), *[str(s.relative_to(cwd)) for s in sources], "-lm"]
+    proc = subprocess.run(cmd, cwd=cwd, capture_output=True, text=True)
+    if proc.returncode != 0:
+        raise BuildError(f"gcc failed on {identifier}:\n{proc.stderr[-3000:]}")
+
+
+def _build_description(identifier: str, sources: list[str]) -> str:
+    files = "\n".join(f'      <SourceFile name="{s}"/>' for s in sources)
+    return f"""<?xml version="1.0" encoding="UTF-8"?>
+<fmiBuildDescription fmiVersion="3.0">
+  <BuildConfiguration modelIdentifier="{identifier}" description="Plain C99; link with the math library (-lm)">
+    <SourceFileSet language="C99">
+{files}
+    </SourceFileSet>
+    <Library name="m"/>
+  </BuildConfiguration>
+</fmiBuildDescription>
+"""
+
+
+def write_deterministic_zip(root: Path, out: Path) -> None:
+    """Zip ``root`` into ``out`` with sorted names, fixed dates and permissions (same bytes every time)."""
+    files = sorted(p for p in root.rglob("*") if p.is_file())
+    tmp = out.with_suffix(".tmp")
+    with zipfile.ZipFile(tmp, "w", compression=zipfile.ZIP_DEFLATED, compresslevel=9) as zf:
+        for path in files:
+            info = zipfile.ZipInfo(path.relative_to(root).as_posix(), date_time=ZIP_DATE)
+            info.compress_type = zipfile.ZIP_DEFLATED
+            info.external_attr = 0o644 << 16
+            info.create_system = 3
+            zf.writestr(info, path.read_bytes(), compresslevel=9)
+    os.replace(tmp, out)
+
+
+def _count_lines(paths) -> int:
+    return sum(p.read_text(errors="replace").count("\n") for p in paths)
+
+
+def build_fmu(modelica: str, model: str, out: Path, *, opt: str = DEFAULT_OPT, generator_version: str = "library",
+              cache_dir: Path | None = None) -> BuildReport:
+    """Build ``model`` (a class of the single-file package text ``modelica``) into the FMU ``out``.
+
+    With ``cache_dir``, a previous build with the same key is copied instead of rebuilt.
+    """
+    out = Path(out)
+    key = build_key(modelica, model, opt, generator_version)
+    mo_lines = modelica.count("\n")
+    if cache_dir is not None:
+        cached = Path(cache_dir) / key[:16] / f"{model.split('.')[-1]}.fmu"
+        meta = cached.with_suffix(".json")
+        if cached.exists() and meta.exists():
+            out.parent.mkdir(parents=True, exist_ok=True)
+            if cached.resolve() != out.resolve():
+                shutil.copyfile(cached, out)
+            info = json.loads(meta.read_text())
+            return BuildReport(model, out, key, True, info["modelica_lines"], info["c_lines"], 0.0, 0.0, opt)
+    with tempfile.TemporaryDirectory(prefix="softgrasp-build-") as tmpdir:
+        tmp = Path(tmpdir)
+        mo_file = tmp / "model.mo"
+        mo_file.write_text(modelica)
+        gen = tmp / "gen"
+        t0 = time.perf_counter()
+        _codegen(mo_file, model, gen)
+        t_codegen = time.perf_counter() - t0
+        md = gen / "modelDescription.xml"
+        if not md.exists():
+            raise BuildError(f"rumoca wrote no modelDescription.xml for {model}")
+        ident = re.search(r'modelIdentifier="([^"]+)"', md.read_text()).group(1)
+        sources = sorted((gen / "sources").glob("*.c"))
+        c_lines = _count_lines(sorted((gen / "sources").glob("*.[ch]")))
+        (gen / "sources" / "buildDescription.xml").write_text(_build_description(ident, [s.name for s in sources]))
+        bindir = gen / "binaries" / PLATFORM
+        bindir.mkdir(parents=True, exist_ok=True)
+        t0 = time.perf_counter()
+        _compile(sources, ident, bindir / f"{ident}.so", opt, gen)
+        t_compile = time.perf_counter() - t0
+        _check_no_machine_paths(gen, tmp)
+        out.parent.mkdir(parents=True, exist_ok=True)
+        write_deterministic_zip(gen, out)
+    if cache_dir is not None:
+        cached.parent.mkdir(parents=True, exist_ok=True)
+        shutil.copyfile(out, cached)
+        meta.write_text(json.dumps({"model": model, "modelica_lines": mo_lines, "c_lines": c_lines,
+                                    "codegen_s": t_codegen, "compile_s": t_compile, "opt": opt}))
+    return BuildReport(model, out, key, False, mo_lines, c_lines, t_codegen, t_compile, opt)
+
+
+def _check_no_machine_paths(gen: Path, tmp: Path) -> None:
+    """Refuse to ship an FMU whose files name the build directory."""
+    needle = str(tmp).encode()
+    for path in gen.rglob("*"):
+        if path.is_file() and needle in path.read_bytes():
+            raise BuildError(f"{path.relative_to(gen)} contains the build path {tmp}; refusing to ship it")

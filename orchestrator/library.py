@@ -1,0 +1,83 @@
+"""The SoftGrasp Modelica library and its committed FMUs in ``fmus/``.
+
+``LIBRARY_MODELS`` lists the models exported as FMUs. Generated members (the compression tests) are
+rewritten from :mod:`orchestrator.modelgen` before every build, so ``modelica/`` and ``fmus/`` can
+be checked for staleness: :func:`stale_files` and :func:`stale_fmus`.
+"""
+
+from __future__ import annotations
+
+import tempfile
+import zipfile
+from pathlib import Path
+
+from . import modelgen
+from .fmu_build import DEFAULT_OPT, LIBRARY_DIR, REPO_ROOT, BuildReport, build_fmu, flatten_library
+
+FMU_DIR = REPO_ROOT / "fmus"
+LIBRARY_MODELS = ("SingleContact", "CompressionTestCube", "CompressionTestCylinder")
+
+
+def generated_members() -> dict[str, str]:
+    """File name -> Modelica text of every generated library member."""
+    out = {}
+    for shape in ("cube", "cylinder"):
+        spec = modelgen.compression_specimen(shape)
+        out[f"{spec.model_name}.mo"] = modelgen.compression_test_model(spec)
+    return out
+
+
+def stale_files(library_dir: Path = LIBRARY_DIR) -> list[str]:
+    """Generated members whose committed text differs from what the generator writes now."""
+    return [name for name, text in generated_members().items()
+            if not (library_dir / name).exists() or (library_dir / name).read_text() != text]
+
+
+def write_generated(library_dir: Path = LIBRARY_DIR) -> list[str]:
+    changed = stale_files(library_dir)
+    for name, text in generated_members().items():
+        if name in changed:
+            (library_dir / name).write_text(text)
+    return changed
+
+
+def build_library(out_dir: Path = FMU_DIR, models=LIBRARY_MODELS, *, opt: str = DEFAULT_OPT,
+                  cache_dir: Path | None = None, progress=None) -> list[BuildReport]:
+    """Regenerate the generated members, then build every model of ``models`` into ``out_dir``."""
+    write_generated()
+    text = flatten_library()
+    reports = []
+    for name in models:
+        if progress:
+            progress(name)
+        reports.append(build_fmu(text, f"SoftGrasp.{name}", Path(out_dir) / f"{name}.fmu", opt=opt,
+                                 generator_version=modelgen.GENERATOR_VERSION, cache_dir=cache_dir))
+    return reports
+
+
+def compare_fmus(a: Path, b: Path) -> list[str]:
+    """Entries that differ between two FMUs (empty when identical entry by entry)."""
+    with zipfile.ZipFile(a) as za, zipfile.ZipFile(b) as zb:
+        names = sorted(set(za.namelist()) | set(zb.namelist()))
+        return [n for n in names if n not in za.namelist() or n not in zb.namelist() or za.read(n) != zb.read(n)]
+
+
+def stale_fmus(models=LIBRARY_MODELS, *, opt: str = DEFAULT_OPT) -> dict[str, list[str]]:
+    """Rebuild ``models`` from ``modelica/`` into a temporary folder and compare with ``fmus/``.
+
+    Returns model -> differing entries (or ["missing"]). Empty dict: ``fmus/`` is up to date.
+    """
+    problems: dict[str, list[str]] = {}
+    with tempfile.TemporaryDirectory(prefix="softgrasp-stale-") as tmp:
+        text = flatten_library()
+        for name in models:
+            committed = FMU_DIR / f"{name}.fmu"
+            if not committed.exists():
+                problems[name] = ["missing"]
+                continue
+            fresh = Path(tmp) / f"{name}.fmu"
+            build_fmu(text, f"SoftGrasp.{name}", fresh, opt=opt, generator_version=modelgen.GENERATOR_VERSION)
+            diff = compare_fmus(committed, fresh)
+            if diff:
+                problems[name] = diff
+    return problems

@@ -1,0 +1,88 @@
+"""Every FMU in fmus/ is valid FMI 3.0, simulates in CS and ME, and CS agrees with ME."""
+
+import zipfile
+from pathlib import Path
+
+import numpy as np
+import pytest
+from fmpy import read_model_description
+from fmpy.validation import validate_fmu
+
+from orchestrator.cosim import FMUModel, simulate_cs, simulate_me
+from orchestrator.errors import FMUError
+
+FMUS = sorted((Path(__file__).resolve().parent.parent / "fmus").glob("*.fmu"))
+
+# A smooth open-loop input per model family; CS holds inputs over a step, ME interpolates them.
+def _inputs(model):
+    names = model.names("input")
+    if "deltaRef" in names:
+        return lambda t: {"deltaRef": 0.6e-3 * min(t / 0.15, 1.0), "uRef": 1.5e-3 * max(0.0, min((t - 0.15) / 0.1, 1.0))}
+    if "dRef" in names:
+        return lambda t: {"dRef": 8e-3 * min(t / 0.15, 1.0)}
+    return lambda t: {}
+
+
+def test_fmus_exist():
+    assert {p.stem for p in FMUS} >= {"SingleContact", "CompressionTestCube", "CompressionTestCylinder"}
+
+
+@pytest.mark.parametrize("fmu", FMUS, ids=lambda p: p.stem)
+def test_model_description_is_valid(fmu):
+    problems = validate_fmu(str(fmu))
+    assert problems == [], problems
+    md = read_model_description(str(fmu), validate=True)
+    assert md.fmiVersion.startswith("3.")
+    assert md.coSimulation is not None and md.modelExchange is not None
+
+
+@pytest.mark.parametrize("fmu", FMUS, ids=lambda p: p.stem)
+def test_fmu_stands_alone(fmu):
+    """sources/ with buildDescription.xml, a Linux binary, and no path of the building machine."""
+    with zipfile.ZipFile(fmu) as zf:
+        names = zf.namelist()
+        assert "sources/buildDescription.xml" in names
+        assert any(n.startswith("binaries/x86_64-linux/") and n.endswith(".so") for n in names)
+        for n in names:
+            data = zf.read(n)
+            for marker in (b"/tmp/softgrasp", b"/work/", b"/root/", b"/home/"):
+                assert marker not in data, f"{n} names a build-machine path ({marker!r})"
+        for info in zf.infolist():
+            assert info.date_time == (1980, 1, 1, 0, 0, 0)
+
+
+@pytest.mark.parametrize("fmu", FMUS, ids=lambda p: p.stem)
+def test_cs_and_me_agree(fmu):
+    """CS (rumoca's RK45 per step) and ME (fmpy's CVode) give the same outputs within 2 % of range."""
+    model = FMUModel.load(fmu)
+    outputs = [n for n in model.names("output")]
+    inputs = _inputs(model)
+    cs = simulate_cs(model, {}, inputs, 0.3, 1e-3, outputs=outputs)
+    me = simulate_me(model, {}, inputs, 0.3, 1e-3, outputs=outputs)
+    assert len(cs) == len(me)
+    for name in outputs:
+        a, b = cs[name].to_numpy(), me[name].to_numpy()
+        scale = max(np.ptp(a), np.abs(a).max(), 1e-12)
+        # compare after the first 10 ms: ME sees the inputs interpolated, CS zero-order held
+        err = np.abs(a[10:] - b[10:]).max() / scale
+        assert err < 0.02, f"{name}: CS vs ME differ by {err:.2%} of range"
+
+
+def test_missing_and_invalid_fmus(tmp_path):
+    with pytest.raises(FMUError, match="not found"):
+        FMUModel.load(tmp_path / "nope.fmu")
+    bad = tmp_path / "bad.fmu"
+    bad.write_text("not a zip")
+    with pytest.raises(FMUError, match="not an FMU"):
+        FMUModel.load(bad)
+    empty = tmp_path / "empty.fmu"
+    with zipfile.ZipFile(empty, "w") as zf:
+        zf.writestr("modelDescription.xml", "<fmiModelDescription/>")
+    with pytest.raises(FMUError, match="invalid"):
+        FMUModel.load(empty)
+
+
+def test_unknown_variable_names_nearest(single_contact_fmu):
+    model = FMUModel.load(single_contact_fmu)
+    with pytest.raises(FMUError, match="did you mean.*nu2"):
+        model.variable("nu_2")
