@@ -22,6 +22,10 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+ROOT = Path(__file__).resolve().parents[1]
+if str(ROOT) not in sys.path:  # the package may not be pip-installed in the venv
+    sys.path.insert(0, str(ROOT))
+
 from orchestrator.errors import InputError
 from orchestrator.mesh_quality import MIN_DIHEDRAL_DEG, aspect_ratios, dihedral_angles, signed_volumes
 from orchestrator.meshing import (
@@ -34,7 +38,6 @@ from orchestrator.meshing import (
     paper_object,
 )
 
-ROOT = Path(__file__).resolve().parents[1]
 DATA = ROOT / "tests" / "data"
 PEANUT = ROOT / "scenarios" / "meshes" / "peanut.stl"
 
