@@ -1,0 +1,130 @@
+"""Rigid-grasp quality of point contacts with Coulomb friction (after Roa & Suarez, Auton. Robots 2015).
+
+Contacts are points ``p_i`` (m) with *inward* unit normals ``n_i`` (pointing into the object; pass
+``-outward`` surface normals). Each friction cone ``|f_t| <= mu f_n`` is approximated by a pyramid of
+``m`` edges ``n_i + mu (cos t_l u_i + sin t_l v_i)``, ``t_l = 2 pi l / m``, with the normal component
+of every edge equal to 1 (so a unit of "grasp effort" is a unit sum of normal forces: the L1 grasp
+wrench space of Ferrari & Canny 1992). A primitive wrench is ``w = (f, (p - c) x f / L)``: ``c`` the
+torque origin (the centre of mass) and ``L`` (m) the characteristic length that makes torques
+commensurable with forces (we use the object's maximum radius from ``c``).
+
+* ``epsilon``: radius of the largest ball centred at the origin inside ``conv(W)`` (dimensionless,
+  in units of the unit normal force); 0 when the origin is not strictly inside (no force closure).
+* ``gws_volume``: the 6-D volume of ``conv(W)`` (0 when the hull is flat).
+
+Planar grasps (points of shape (k, 2)) give 3-D wrenches ``(fx, fy, tau_z / L)`` with two cone edges
+per contact; they are used by the tests to check the hull arithmetic against hand-computed cases.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.spatial import ConvexHull, QhullError
+
+from .errors import InputError
+
+__all__ = ["GraspQuality", "primitive_wrenches", "grasp_quality", "epsilon_quality"]
+
+
+@dataclass(frozen=True)
+class GraspQuality:
+    """Quality of one grasp: ``epsilon`` (Ferrari-Canny, L1, dimensionless), ``gws_volume``
+    (6-D volume of the L1 grasp wrench space, dimensionless), ``force_closure`` (epsilon > tol),
+    and the parameters used: ``mu``, ``n_edges``, ``torque_length_m``."""
+
+    epsilon: float
+    gws_volume: float
+    force_closure: bool
+    mu: float
+    n_edges: int
+    torque_length_m: float
+
+
+def _check_contacts(points, normals) -> tuple[np.ndarray, np.ndarray]:
+    p = np.asarray(points, dtype=float)
+    n = np.asarray(normals, dtype=float)
+    if p.ndim != 2 or p.shape[1] not in (2, 3) or p.shape[0] < 1:
+        raise InputError(f"expected a (k, 3) or (k, 2) array, got shape {p.shape}", field="points")
+    if n.shape != p.shape:
+        raise InputError(f"shape {n.shape} differs from the points' {p.shape}", field="normals")
+    if not (np.isfinite(p).all() and np.isfinite(n).all()):
+        raise InputError("contains NaN or infinite values", field="points/normals")
+    norm = np.linalg.norm(n, axis=1)
+    if np.any(norm < 1e-12):
+        raise InputError("a contact normal has zero length", field="normals")
+    return p, n / norm[:, None]
+
+
+def _tangent_basis(n: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Two unit vectors (k, 3) orthogonal to each unit normal in ``n`` (k, 3) and to each other."""
+    helper = np.where(np.abs(n[:, [0]]) < 0.9, np.array([[1.0, 0.0, 0.0]]), np.array([[0.0, 1.0, 0.0]]))
+    u = np.cross(n, helper)
+    u /= np.linalg.norm(u, axis=1, keepdims=True)
+    return u, np.cross(n, u)
+
+
+def primitive_wrenches(points, normals, *, mu: float, n_edges: int = 8, center=None,
+                       torque_length: float | None = None) -> np.ndarray:
+    """Primitive wrenches (k*m, 6) [or (k*m', 3) planar] of contacts ``points`` (k, 3) m with inward
+    unit ``normals``: friction-pyramid edges with unit normal component, torques about ``center``
+    (default the origin) divided by ``torque_length`` (m; default the largest contact distance from
+    ``center``). ``mu = 0`` gives one (normal) wrench per contact."""
+    p, n = _check_contacts(points, normals)
+    if not (np.isfinite(mu) and mu >= 0):
+        raise InputError(f"friction coefficient must be >= 0, got {mu}", field="mu")
+    if int(n_edges) < 3 and p.shape[1] == 3 and mu > 0:
+        raise InputError(f"need at least 3 friction-cone edges, got {n_edges}", field="n_edges")
+    c = np.zeros(p.shape[1]) if center is None else np.asarray(center, dtype=float)
+    r = p - c
+    length = float(np.max(np.linalg.norm(r, axis=1))) if torque_length is None else float(torque_length)
+    if not (np.isfinite(length) and length > 0):
+        raise InputError(f"torque length must be > 0 m, got {length}", field="torque_length")
+    if p.shape[1] == 2:
+        t = np.stack([-n[:, 1], n[:, 0]], axis=1)
+        signs = [0.0] if mu == 0 else [1.0, -1.0]
+        f = np.concatenate([n + s * mu * t for s in signs])            # (k*e, 2)
+        rr = np.concatenate([r for _ in signs])
+        tau = rr[:, 0] * f[:, 1] - rr[:, 1] * f[:, 0]
+        return np.column_stack([f, tau / length])
+    if mu == 0:
+        f, rr = n, r
+    else:
+        u, v = _tangent_basis(n)
+        ang = 2.0 * np.pi * np.arange(int(n_edges)) / int(n_edges)
+        # (k, m, 3) edges, flattened contact-major
+        f = (n[:, None, :] + mu * (np.cos(ang)[None, :, None] * u[:, None, :]
+                                   + np.sin(ang)[None, :, None] * v[:, None, :])).reshape(-1, 3)
+        rr = np.repeat(r, int(n_edges), axis=0)
+    return np.column_stack([f, np.cross(rr, f) / length])
+
+
+def epsilon_quality(wrenches, *, tol: float = 1e-12) -> tuple[float, float]:
+    """(epsilon, volume) of ``conv(wrenches)``: the distance from the origin to the nearest hull facet
+    (0 if the origin is not strictly inside or the hull is not full-dimensional) and the hull volume."""
+    w = np.asarray(wrenches, dtype=float)
+    dim = w.shape[1]
+    if w.shape[0] <= dim or np.linalg.matrix_rank(w - w.mean(axis=0), tol=1e-10) < dim:
+        return 0.0, 0.0
+    try:
+        hull = ConvexHull(w)
+    except QhullError:
+        return 0.0, 0.0
+    # equations: unit outward normal a and offset b with a.x + b <= 0 inside; origin distance = -b
+    eps = float(np.min(-hull.equations[:, -1]))
+    return (eps if eps > tol else 0.0), float(hull.volume)
+
+
+def grasp_quality(points, normals_inward, *, mu: float = 0.5, n_edges: int = 8, center=None,
+                  torque_length: float | None = None) -> GraspQuality:
+    """Force closure, Ferrari-Canny epsilon and GWS volume of point contacts ``points`` (k, 3) m with
+    inward unit normals, friction ``mu``, ``n_edges``-edge pyramids, torques about ``center`` (m)
+    scaled by ``torque_length`` (m, default the largest contact distance from ``center``)."""
+    p = np.asarray(points, dtype=float)
+    c = np.zeros(p.shape[-1]) if center is None else np.asarray(center, dtype=float)
+    length = float(np.max(np.linalg.norm(p - c, axis=1))) if torque_length is None else float(torque_length)
+    w = primitive_wrenches(p, normals_inward, mu=mu, n_edges=n_edges, center=c, torque_length=length)
+    eps, vol = epsilon_quality(w)
+    return GraspQuality(epsilon=eps, gws_volume=vol, force_closure=eps > 0.0, mu=float(mu),
+                        n_edges=int(n_edges), torque_length_m=length)
