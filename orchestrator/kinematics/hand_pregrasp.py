@@ -302,3 +302,27 @@ def hand_can_reach(points, normals, *, tip_radius: float = hand.TIP_RADIUS, obje
     if np.any(radial > _TIP_REACH):
         return False
     return solve_hand_pregrasp(p, n, tip_radius=tip_radius, object_points=object_points, coupled=coupled).ok
+
+
+def radial_normals(points, center=(0.0, 0.0, 0.0)) -> np.ndarray:
+    """Outward normals estimated as directions from ``center`` (exact on a sphere; a fallback elsewhere)."""
+    d = np.asarray(points, float) - np.asarray(center, float)
+    return d / np.linalg.norm(d, axis=1, keepdims=True)
+
+
+def reach_predicate(surface_points, surface_normals, *, tip_radius: float = hand.TIP_RADIUS,
+                    object_points=None, coupled: bool = True):
+    """``reach(points (3, 3) m) -> bool`` for grasp synthesis: looks each contact's normal up among the
+    surface points (nearest neighbour) and calls :func:`hand_can_reach`."""
+    from scipy.spatial import cKDTree
+
+    pts = np.asarray(surface_points, float)
+    nrm = np.asarray(surface_normals, float)
+    tree = cKDTree(pts)
+    obj = pts if object_points is None else object_points
+
+    def reach(points) -> bool:
+        _, idx = tree.query(np.asarray(points, float))
+        return hand_can_reach(points, nrm[idx], tip_radius=tip_radius, object_points=obj, coupled=coupled)
+
+    return reach
