@@ -207,6 +207,9 @@ def _validate(points, com, normals, q1_max, criterion, weights, constraints, mu,
     active = np.arange(P.shape[0])
     if k.z_table is not None:
         active = np.flatnonzero(P[:, 2] > k.z_table + k.table_margin)
+        if len(active) < 3:
+            raise InputError(f"only {len(active)} points lie above the table plane z > "
+                             f"{k.z_table + k.table_margin:g} m", field="constraints.z_table")
     return _Problem(P, c, N, q1m, criterion, w, k, float(mu), int(n_edges), length, active)
 
 
@@ -591,10 +594,6 @@ def synthesize(points, com, *, normals=None, q1_max: float = 0.3, criterion: str
         raise InputError(f"must be auto, exact, estimate or none, got {count_psi!r}", field="count_psi")
     need = 1 + int(n_runner_up)
     act = prob.active
-    if len(act) < 3:
-        raise InputError(f"only {len(act)} points lie above the table plane z > "
-                         f"{prob.constraints.z_table + prob.constraints.table_margin:g} m",
-                         field="constraints.z_table")
     d = prob.P[act] - prob.com
     h = _build_hierarchy(d, act)
     scale = float(np.max(np.linalg.norm(d, axis=1)))
