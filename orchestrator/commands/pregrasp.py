@@ -19,7 +19,7 @@ from ..errors import InputError
 
 def add_arguments(parser) -> None:
     parser.add_argument("contacts", nargs="?", help="JSON with points_mm (3x3) and normals (3x3), e.g. from softgrasp synth")
-    parser.add_argument("--points", help="contact points in mm instead of a file: 'x,y,z;x,y,z;x,y,z'")
+    parser.add_argument("--points", help="contact points in mm instead of a file: 'x,y,z;x,y,z;x,y,z' (write --points=-1,... when it starts with a minus)")
     parser.add_argument("--normals", help="outward normals with --points: 'x,y,z;x,y,z;x,y,z' (default: radial from the object origin)")
     parser.add_argument("--object-pose", nargs=6, type=float, default=[700.0, 0.0, 40.0, 0.0, 0.0, 0.0],
                         metavar=("X", "Y", "Z", "A", "B", "C"),
@@ -101,7 +101,8 @@ def run(args) -> int:
     points, normals, obj_pts, source = _load_contacts(args)
     if normals is None:
         normals = radial_normals(points)
-    if obj_pts is None:
+    bounding_sphere = obj_pts is None
+    if bounding_sphere:
         radius = args.object_radius_mm / 1000.0 if args.object_radius_mm else float(np.max(np.linalg.norm(points, axis=1)))
         if not radius > 0:
             raise InputError("must be positive", field="--object-radius-mm")
@@ -119,6 +120,7 @@ def run(args) -> int:
     tcp_user = base_T_user.inverse() * tcp_base
     report = {
         "source": source,
+        "object_model": "bounding sphere" if bounding_sphere else "object points",
         "ok": grasp.ok,
         "reason": grasp.reason,
         "finger_model": "coupled 1:3" if grasp.details["coupled"] else "independent inner/outer",
@@ -146,8 +148,9 @@ def run(args) -> int:
             else float(np.min(obj_base[:, 2]))
         if args.table_z_mm is not None and abs(base_T_user.rotation[2, 2] - 1.0) > 1e-9:
             raise InputError("a table height needs a user frame with Z along the base's Z", field="--table-z-mm")
+        # a bounding sphere contains the real surface near the contacts: closing tips are not checked against it
         col = trajectory.check_collisions(traj, base_T_obj, obj_pts, table_z=table_z,
-                                          tip_tolerance=max(grasp.tip_error))
+                                          tip_tolerance=math.inf if bounding_sphere else max(grasp.tip_error))
         trajectory.write_csv(traj, out / "trajectory.csv")
         trajectory.plot_png(traj, base_T_obj, obj_pts, out / "pregrasp.png", table_z=table_z)
         report["arm_joints_deg"] = np.degrees(traj.waypoints["pregrasp"][:6]).tolist()
