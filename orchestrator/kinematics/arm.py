@@ -118,11 +118,13 @@ def solve_ik(target: pin.SE3, q_current=None, *, frame: str = "tcp", seeds: int 
     data = model.createData()
     fid = model.getFrameId(frame)
     q_cur = HOME.copy() if q_current is None else np.asarray(q_current, float)
-    wrist = target.translation - target.rotation @ (FLANGE_T_TCP.translation + np.array([0, 0, DH_D[5]]))
-    radial = math.hypot(wrist[0], wrist[1])
-    if radial > WRIST_REACH + 1e-6 or np.linalg.norm(wrist - np.array([0, 0, DH_D[0]])) > WRIST_REACH + 0.05:
+    flange = target * (FLANGE_T_TCP.inverse() if frame == "tcp" else pin.SE3.Identity())
+    wrist = flange.translation - flange.rotation[:, 2] * DH_D[5]
+    shoulder = np.linalg.norm(wrist - np.array([0.0, 0.0, DH_D[0]]))
+    if frame in ("tcp", "flange") and shoulder > WRIST_REACH + 1e-6:  # a1 + a2 + hypot(a3, d4) bounds it
         return ArmIK(False, q_cur, math.inf, math.inf,
-                     f"the wrist centre would be {radial:.3f} m from the base axis, beyond the arm's reach")
+                     f"the wrist centre would be {shoulder:.3f} m from the shoulder, beyond the arm's "
+                     f"{WRIST_REACH:.3f} m reach")
     rng = np.random.default_rng(rng_seed)
     lo, hi = model.lowerPositionLimit, model.upperPositionLimit
     starts = [q_cur, HOME] + [rng.uniform(np.maximum(lo, -math.pi), np.minimum(hi, math.pi)) for _ in range(seeds)]

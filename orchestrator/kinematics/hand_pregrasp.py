@@ -15,6 +15,7 @@ is searched on a 1-degree grid, then L on a 1 mm grid, then both are refined tog
 
 from __future__ import annotations
 
+import dataclasses
 import itertools
 import math
 from dataclasses import dataclass, field
@@ -283,7 +284,7 @@ def _unreachable_plane(p, n, c_t, n_out, base, targets, t0_all, tip_radius, psi_
     res = _result(best[1], best[2], 0.1, p, n, base, targets, t0_all, tip_radius, ACCEPT_ERROR, 0.0, coupled)
     reason = (f"no hand rotation puts the contacts in the finger planes: finger {int(best[3]) + 1} is off its "
               f"plane (or the spread of fingers 1 and 2 is asymmetric) by {math.degrees(best[0]):.1f} deg")
-    return HandPregrasp(**{**res.__dict__, "ok": False, "reason": reason})
+    return dataclasses.replace(res, ok=False, reason=reason)
 
 
 def hand_can_reach(points, normals, *, tip_radius: float = hand.TIP_RADIUS, object_points=None,

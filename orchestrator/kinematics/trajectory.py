@@ -200,43 +200,58 @@ def write_csv(traj: Trajectory, path) -> None:
                        + [f"{v:.4f}" for v in np.degrees(traj.q_hand[i])] + [f"{v:.3f}" for v in dq[i]])
 
 
+def _equal_axes(ax, centre=None, half=None) -> None:
+    lim = np.array([ax.get_xlim3d(), ax.get_ylim3d(), ax.get_zlim3d()])
+    c = lim.mean(axis=1) if centre is None else centre
+    r = (lim[:, 1] - lim[:, 0]).max() / 2 if half is None else half
+    ax.set_xlim3d(c[0] - r, c[0] + r)
+    ax.set_ylim3d(c[1] - r, c[1] + r)
+    ax.set_zlim3d(c[2] - r, c[2] + r)
+    ax.set_box_aspect((1, 1, 1))
+    ax.set_xlabel("x (m)")
+    ax.set_ylabel("y (m)")
+    ax.set_zlabel("z (m)")
+
+
 def plot_png(traj: Trajectory, base_T_obj: pin.SE3, object_points, path, *, table_z: float) -> None:
-    """3D figure of the arm and hand at the waypoints, the object points and the table."""
+    """3D figure: the arm and hand at the waypoints (left), the hand around the object (right)."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    fig = plt.figure(figsize=(8, 7))
-    ax = fig.add_subplot(projection="3d")
+    fig = plt.figure(figsize=(13, 6.5))
     obj = transform_points(base_T_obj, np.asarray(object_points, float))
-    ax.scatter(*obj.T, s=2, c="tab:orange", label="object")
     chain = ("base_link", "link2", "link3", "link4", "link5", "link6", "flange", "tcp")
     colours = {"start": "0.6", "standoff": "tab:blue", "pregrasp_open": "tab:purple", "pregrasp": "tab:green"}
-    for name, qv in traj.waypoints.items():
-        qa, qh = qv[:6], qv[6:]
-        pts = arm.frame_origins(qa, chain)
-        ax.plot(*pts.T, "-o", color=colours[name], ms=3, label=name)
-        fp = transform_points(arm.fk(qa, "tcp"), hand.finger_points_tcp(_hand_joints(qh)).reshape(-1, 3)).reshape(3, 4, 3)
-        for k in range(3):
-            ax.plot(*fp[k].T, "-", color=colours[name], lw=2)
-    tcp_path = np.array([arm.fk(q).translation for q in traj.q_arm[:: max(1, len(traj.t) // 60)]])
-    ax.plot(*tcp_path.T, ":", color="k", lw=1, label="TCP path")
-    xs = np.array([tcp_path[:, 0].min(), tcp_path[:, 0].max(), 0.0])
-    ys = np.array([tcp_path[:, 1].min(), tcp_path[:, 1].max(), 0.0])
-    gx, gy = np.meshgrid(np.linspace(xs.min() - 0.2, xs.max() + 0.2, 2), np.linspace(ys.min() - 0.2, ys.max() + 0.2, 2))
-    ax.plot_surface(gx, gy, np.full_like(gx, table_z), alpha=0.15, color="tab:brown")
-    ax.set_xlabel("x (m)")
-    ax.set_ylabel("y (m)")
-    ax.set_zlabel("z (m)")
-    ax.set_box_aspect((1, 1, 1))
-    lim = np.array([ax.get_xlim3d(), ax.get_ylim3d(), ax.get_zlim3d()])
-    c, r = lim.mean(axis=1), (lim[:, 1] - lim[:, 0]).max() / 2
-    ax.set_xlim3d(c[0] - r, c[0] + r)
-    ax.set_ylim3d(c[1] - r, c[1] + r)
-    ax.set_zlim3d(c[2] - r, c[2] + r)
-    ax.legend(loc="upper left", fontsize=8)
-    ax.set_title("softgrasp pregrasp: arm and hand at the waypoints")
+    tcp_path = np.array([arm.fk(q).translation for q in traj.q_arm[:: max(1, len(traj.t) // 80)]])
+    for i, zoom in enumerate((False, True)):
+        ax = fig.add_subplot(1, 2, i + 1, projection="3d")
+        ax.scatter(*obj.T, s=2, c="tab:orange", label="object")
+        for name, qv in traj.waypoints.items():
+            if zoom and name in ("start",):
+                continue
+            qa, qh = qv[:6], qv[6:]
+            if not zoom:
+                ax.plot(*arm.frame_origins(qa, chain).T, "-o", color=colours[name], ms=3, label=name)
+            tcp = arm.fk(qa, "tcp")
+            fp = transform_points(tcp, hand.finger_points_tcp(_hand_joints(qh)).reshape(-1, 3)).reshape(3, 4, 3)
+            for k in range(3):
+                ax.plot(*fp[k].T, "-", color=colours[name], lw=2, label=(name if zoom and k == 0 else None))
+            if zoom:
+                ax.scatter(*fp[:, 3].T, s=30, color=colours[name])
+        ax.plot(*tcp_path.T, ":", color="k", lw=1, label="TCP path")
+        span = 0.25 if zoom else None
+        lo = obj.mean(axis=0) - (span or 1.0)
+        hi = obj.mean(axis=0) + (span or 1.0)
+        if not zoom:
+            lo = np.minimum(lo, tcp_path.min(axis=0) - 0.2)
+            hi = np.maximum(hi, tcp_path.max(axis=0) + 0.2)
+        gx, gy = np.meshgrid([lo[0], hi[0]], [lo[1], hi[1]])
+        ax.plot_surface(gx, gy, np.full_like(gx, table_z), alpha=0.15, color="tab:brown")
+        _equal_axes(ax, obj.mean(axis=0) + [0, 0, 0.1] if zoom else None, 0.15 if zoom else None)
+        ax.legend(loc="upper left", fontsize=8)
+        ax.set_title("hand around the object" if zoom else "arm and hand at the waypoints")
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
+    fig.savefig(path, dpi=100)
     plt.close(fig)
