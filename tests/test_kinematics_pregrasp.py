@@ -140,3 +140,10 @@ def test_hand_can_reach_is_conservative():
     assert hand_can_reach(*SPHERE[:2], object_points=SPHERE[2]) is False  # coupled: 2.7 deg off
     reach = reach_predicate(CUBE[0], CUBE[1], object_points=CUBE[2])
     assert reach(CUBE[0]) is True
+
+
+def test_contacts_deep_below_the_palm_side_of_the_object_are_reported():
+    p, n = equator(0.035)  # round the middle of a 500 mm tall cylinder: the palm cannot get near
+    tall = cylinder_points(half=0.25)
+    res = solve_hand_pregrasp(p, n, object_points=tall)
+    assert not res.ok and "extends" in res.reason

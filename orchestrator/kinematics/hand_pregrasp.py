@@ -206,6 +206,11 @@ def solve_hand_pregrasp(points, normals, *, tip_radius: float = hand.TIP_RADIUS,
     targets = p + tip_radius * n
     t0_all = inverse_transform_points(base, targets)  # (3, 3), rows: input contacts
     l_lo = _l_min(c_t, n_out, object_points)
+    if l_lo > L_RANGE[1]:
+        raise_far = (f"the object extends {l_lo * 1000:.0f} mm from the grasp plane toward the palm; the fingers "
+                     f"reach at most {L_RANGE[1] * 1000:.0f} mm")
+        res = _result((0, 1, 2), 0.0, L_RANGE[1], p, n, base, targets, t0_all, tip_radius, accept, l_lo, coupled)
+        return dataclasses.replace(res, ok=False, reason=raise_far)
     psi_grid = np.radians(np.arange(0.0, 360.0, 1.0))
     l_grid = np.arange(l_lo, L_RANGE[1] + 1e-9, 0.001)
 
@@ -215,7 +220,9 @@ def solve_hand_pregrasp(points, normals, *, tip_radius: float = hand.TIP_RADIUS,
         # spread and plane errors do not depend on L: pick psi first
         e = _errors(t0, psi_grid, 0.1, coupled)
         spread_err = np.max(e["spread"], axis=-1)
-        for i in np.argsort(spread_err)[:2]:
+        # the best local minima of the spread error over psi (the grid is periodic)
+        minima = np.nonzero((spread_err <= np.roll(spread_err, 1)) & (spread_err <= np.roll(spread_err, -1)))[0]
+        for i in minima[np.argsort(spread_err[minima])][:3]:
             if spread_err[i] > max(4 * accept, math.radians(10)):
                 continue
             ee = _errors(t0, psi_grid[i], l_grid, coupled)
