@@ -180,7 +180,8 @@ def check_collisions(traj: Trajectory, base_T_obj: pin.SE3, object_points, *, ta
         min_table, min_obj, n = min(min_table, low), min(min_obj, d_obj, d_tip), n + 1
         where = f"t = {traj.t[i]:.2f} s ({traj.phase[i]})"
         if low < margin:
-            return CollisionReport(False, n, min_table, min_obj, f"hand or wrist {(-low) * 1000:.1f} mm into the table at {where}")
+            how = f"{-low * 1000:.1f} mm into" if low < 0 else f"{low * 1000:.1f} mm (under the {margin * 1000:g} mm margin) above"
+            return CollisionReport(False, n, min_table, min_obj, f"hand or wrist {how} the table at {where}")
         if d_obj < -margin or d_tip < -margin - tip_tolerance:
             part = "a fingertip" if d_tip < d_obj else "the palm or a finger link"
             return CollisionReport(False, n, min_table, min_obj,
