@@ -42,8 +42,8 @@ def _tip_and_rate(k: int, spread: float, inner, outer):
     """Tip centre (TCP frame) and its derivative w.r.t. the inner angle with the outer at 1/3 rate."""
     inner = np.asarray(inner, float)
     beta = inner + np.asarray(outer, float) + hand.PHI3
-    rho = hand.A1 + hand.A2 * np.cos(inner) + hand.A3 * np.cos(beta) - hand.D3 * np.sin(beta)
-    h = hand.A2 * np.sin(inner) + hand.A3 * np.sin(beta) + hand.D3 * np.cos(beta)
+    tip = hand.planar_points(inner, outer)[..., 2, :]
+    rho, h = tip[..., 0], tip[..., 1]
     drho = -hand.A2 * np.sin(inner) - (4.0 / 3.0) * (hand.A3 * np.sin(beta) + hand.D3 * np.cos(beta))
     dh = hand.A2 * np.cos(inner) + (4.0 / 3.0) * (hand.A3 * np.cos(beta) - hand.D3 * np.sin(beta))
     b, u, z = hand.finger_base(k), hand.finger_direction(k, hand.spread_angles(spread)[k]), np.array([0.0, 0.0, 1.0])

@@ -36,12 +36,6 @@ class HandJoints:
     inner: tuple[float, float, float]
     outer: tuple[float, float, float]
 
-    def as_vector(self) -> np.ndarray:
-        """The pinocchio configuration of bh8_280.urdf: [s1, i1, o1, s2, i2, o2, i3, o3] (rad)."""
-        return np.array([self.spread, self.inner[0], self.outer[0],
-                         self.spread, self.inner[1], self.outer[1],
-                         self.inner[2], self.outer[2]])
-
 
 def _check_counts(value: float, upper: int, field: str) -> float:
     v = float(value)

@@ -115,28 +115,21 @@ def planar_points(inner, outer) -> np.ndarray:
     return np.stack([knuckle, joint3, tip], -2)
 
 
-def planar_tip(inner, outer) -> np.ndarray:
-    """In-plane (rho, h) of the tip centre (m)."""
-    return planar_points(inner, outer)[..., 2, :]
+def planar_ik(rho, h):
+    """Exact (inner, outer, reach gap) putting the tip centre at in-plane (rho, h) (m; arrays broadcast).
 
-
-def planar_ik(rho: float, h: float) -> tuple[float, float] | None:
-    """Exact (inner, outer) (rad, unbounded) putting the tip centre at (rho, h), or None when out of reach."""
-    x, y = rho - A1, h
-    dist2 = x * x + y * y
-    c = (dist2 - A2 * A2 - _TIP_L * _TIP_L) / (2 * A2 * _TIP_L)
-    if c > 1.0 or c < -1.0:
-        return None
-    gamma = math.acos(c)  # the finger bends toward its inner face: gamma > 0
-    inner = math.atan2(y, x) - math.atan2(_TIP_L * math.sin(gamma), A2 + _TIP_L * math.cos(gamma)) - PHI2
+    Angles in rad, unbounded, NaN where out of reach; the gap (m) is how far the point lies outside
+    the annulus the inner + distal links sweep (0 inside). The finger bends toward its inner face.
+    """
+    x, y = np.asarray(rho, float) - A1, np.asarray(h, float)
+    dist = np.hypot(x, y)
+    c = (dist ** 2 - A2 ** 2 - _TIP_L ** 2) / (2 * A2 * _TIP_L)
+    gap = np.maximum(0.0, np.maximum(dist - (A2 + _TIP_L), abs(A2 - _TIP_L) - dist))
+    with np.errstate(invalid="ignore"):
+        gamma = np.arccos(np.where(np.abs(c) <= 1.0, c, np.nan))
+    inner = np.arctan2(y, x) - np.arctan2(_TIP_L * np.sin(gamma), A2 + _TIP_L * np.cos(gamma)) - PHI2
     outer = gamma - PHI3 - _TIP_DELTA
-    return inner, outer
-
-
-def reach_gap(rho: float, h: float) -> float:
-    """How far (m) the point (rho, h) is outside the annulus the inner+distal links can reach (0 inside)."""
-    d = math.hypot(rho - A1, h)
-    return max(0.0, d - (A2 + _TIP_L), abs(A2 - _TIP_L) - d)
+    return inner, outer, gap
 
 
 def finger_points_tcp(joints: coupling.HandJoints) -> np.ndarray:

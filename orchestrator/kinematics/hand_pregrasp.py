@@ -100,20 +100,6 @@ def grasp_axis(points: np.ndarray, normals: np.ndarray, *, center=None, up=(0.0,
     return c_t, n
 
 
-def _planar_ik_np(rho, h):
-    """Vectorised :func:`hand.planar_ik`: (inner, outer, reach gap m); NaN angles where out of reach."""
-    x, y = rho - hand.A1, h
-    tl = math.hypot(hand.A3, hand.D3)
-    dist = np.hypot(x, y)
-    c = (dist ** 2 - hand.A2 ** 2 - tl ** 2) / (2 * hand.A2 * tl)
-    gap = np.maximum(0.0, np.maximum(dist - (hand.A2 + tl), abs(hand.A2 - tl) - dist))
-    with np.errstate(invalid="ignore"):
-        gamma = np.arccos(np.where(np.abs(c) <= 1.0, c, np.nan))
-    inner = np.arctan2(y, x) - np.arctan2(tl * np.sin(gamma), hand.A2 + tl * np.cos(gamma)) - hand.PHI2
-    outer = gamma - hand.PHI3 - math.atan2(hand.D3, hand.A3)
-    return inner, outer, gap
-
-
 def _wrap(a):
     return (np.asarray(a) + np.pi) % (2 * np.pi) - np.pi
 
@@ -155,7 +141,7 @@ def _errors(targets_tcp0: np.ndarray, psi, L, coupled: bool = True):
     common = np.clip(0.5 * (theta[..., 0] + theta[..., 1]), *coupling.SPREAD_RANGE)
     cmd_spread = np.stack([common, common, np.zeros_like(common)], -1)
     e_spread = np.abs(theta - cmd_spread)
-    inner, outer, gap = _planar_ik_np(np.stack(rhos, -1), np.stack(hs, -1))
+    inner, outer, gap = hand.planar_ik(np.stack(rhos, -1), np.stack(hs, -1))
     if coupled:  # the minimax compromise between inner and 3 * outer (both errors equal)
         cmd_inner = np.clip(0.75 * (inner + outer), *coupling.INNER_RANGE)
         cmd_outer = cmd_inner / 3.0
