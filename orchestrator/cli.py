@@ -14,6 +14,7 @@ from .errors import SoftGraspError
 COMMANDS: dict[str, tuple[str, str]] = {
     "contact": ("orchestrator.commands.contact", "single-contact indentation with the paper's foam (the default job)"),
     "build-fmus": ("orchestrator.commands.build_fmus", "build the FMI 3.0 FMUs of the Modelica library into fmus/"),
+    "synth": ("orchestrator.commands.synth", "initial grasp synthesis (Algorithm 1): 3 contacts on a primitive or mesh, with quality metrics"),
     "pregrasp": ("orchestrator.commands.pregrasp", "hand pregrasp (Algorithm 2), arm IK and approach trajectory for 3 contacts"),
 }
 

@@ -18,6 +18,7 @@ per contact; they are used by the tests to check the hull arithmetic against han
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -25,7 +26,8 @@ from scipy.spatial import ConvexHull, QhullError
 
 from .errors import InputError
 
-__all__ = ["GraspQuality", "primitive_wrenches", "grasp_quality", "epsilon_quality"]
+__all__ = ["GraspQuality", "primitive_wrenches", "grasp_quality", "epsilon_quality", "epsilon_upper_bound",
+           "EPSILON_BOUND_ANY_GRASP"]
 
 
 @dataclass(frozen=True)
@@ -114,6 +116,43 @@ def epsilon_quality(wrenches, *, tol: float = 1e-12) -> tuple[float, float]:
     # equations: unit outward normal a and offset b with a.x + b <= 0 inside; origin distance = -b
     eps = float(np.min(-hull.equations[:, -1]))
     return (eps if eps > tol else 0.0), float(hull.volume)
+
+
+def EPSILON_BOUND_ANY_GRASP(mu: float) -> float:
+    """sqrt(1 + mu^2): no epsilon exceeds it (every primitive force has norm sqrt(1 + mu^2) and torques
+    are divided by a length at least the largest contact radius)."""
+    return math.sqrt(1.0 + mu * mu)
+
+
+def epsilon_upper_bound(points, normals_inward, *, mu: float, center, torque_length: float) -> np.ndarray:
+    """Cheap upper bounds (M,) on the epsilon of M grasps (``points``, ``normals_inward`` (M, k, 3)).
+
+    epsilon = min over unit 6-D directions u of the support function h(u) of the wrench hull, and the
+    pyramid's h is at most the circular cone's: h(u) <= max_i [n_i.g_i + mu sqrt(|g_i|^2 - (n_i.g_i)^2)]
+    with g_i = a + (b x r_i) / L for u = (a, b). The bound is the minimum over 28 directions: +/- the
+    axes and +/- the grasp-plane normal, as pure forces, pure torques, and force+torque mixes along it."""
+    p = np.asarray(points, dtype=float)
+    n = np.asarray(normals_inward, dtype=float)
+    r = p - np.asarray(center, dtype=float)
+    cr = np.cross(r[:, 1] - r[:, 0], r[:, 2] - r[:, 0]) if p.shape[1] >= 3 else np.zeros((len(p), 3))
+    nt = cr / np.maximum(np.linalg.norm(cr, axis=1, keepdims=True), 1e-300)
+    axes = [np.broadcast_to(e, nt.shape) for e in np.eye(3)] + [nt]
+    dirs = []
+    for e in axes:
+        for sgn in (1.0, -1.0):
+            dirs.append((sgn * e, np.zeros_like(nt)))
+            dirs.append((np.zeros_like(nt), sgn * e))
+    for sa in (1.0, -1.0):
+        for sb in (1.0, -1.0):
+            dirs.append((sa * nt / math.sqrt(2), sb * nt / math.sqrt(2)))
+            dirs.append((sa * axes[2] / math.sqrt(2), sb * axes[2] / math.sqrt(2)))
+    best = np.full(len(p), np.inf)
+    for a, b in dirs:
+        g = a[:, None, :] + np.cross(b[:, None, :], r) / torque_length            # (M, k, 3)
+        ng = np.einsum("mkj,mkj->mk", n, g)
+        tang = np.sqrt(np.maximum(np.einsum("mkj,mkj->mk", g, g) - ng * ng, 0.0))
+        best = np.minimum(best, np.max(ng + mu * tang, axis=1))
+    return np.maximum(best, 0.0)
 
 
 def grasp_quality(points, normals_inward, *, mu: float = 0.5, n_edges: int = 8, center=None,

@@ -31,7 +31,8 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 from .errors import InputError
-from .grasp_quality import GraspQuality, grasp_quality, primitive_wrenches, epsilon_quality
+from .grasp_quality import (EPSILON_BOUND_ANY_GRASP, GraspQuality, epsilon_quality, epsilon_upper_bound,
+                            grasp_quality, primitive_wrenches)
 
 __all__ = [
     "SynthesisConstraints", "Weights", "Candidate", "GraspSynthesis", "SearchStats",
@@ -86,13 +87,16 @@ class Candidate:
 @dataclass(frozen=True)
 class SearchStats:
     """How the optimum was found: ``method``, ``radius_m`` (final enumeration radius on Q2),
-    ``passes``, ``triangles_evaluated`` (Q1/Q2 computed), ``eps_evaluations``."""
+    ``passes``, ``triangles_evaluated`` (Q1/Q2 computed), ``eps_evaluations`` (convex hulls), and
+    ``gap_bound``: 0 when exact, else an upper bound on how much lower (better) the best score of an
+    unexamined triangle could be (score units)."""
 
     method: str
     radius_m: float
     passes: int
     triangles_evaluated: int
     eps_evaluations: int = 0
+    gap_bound: float = 0.0
 
 
 @dataclass(frozen=True, eq=False)
@@ -264,6 +268,10 @@ def evaluate_triangles(P: np.ndarray, com: np.ndarray, tri: np.ndarray, *, q1_ma
 
 
 # ----------------------------------------------------------------------------- fast enumeration
+class _TooMany(Exception):
+    """The enumeration would exceed its triangle budget."""
+
+
 def _part1by2(x: np.ndarray) -> np.ndarray:
     x = x.astype(np.uint64) & np.uint64(0x3FF)
     x = (x | (x << np.uint64(16))) & np.uint64(0x030000FF)
@@ -341,9 +349,10 @@ def _expand(a_lo, a_hi, b_lo, b_hi, same, strict=False):
 
 
 def _enumerate(h: _Hierarchy, r: float, max_side: float | None, slack: float,
-               chunk: int = 400_000, trace: list | None = None) -> np.ndarray:
+               chunk: int = 400_000, trace: list | None = None, limit: int | None = None) -> np.ndarray:
     """Sorted original-index triples (M, 3) containing every triangle with |sum of d| <= 3 r.
-    ``trace`` (optional list) receives (level, pairs tested, pairs kept) per level."""
+    ``trace`` (optional list) receives (level, pairs tested, pairs kept) per level; more than
+    ``limit`` triples raise _TooMany (memory guard)."""
     levels = h.levels
     # pairs of cells at level 0 (the root with itself), refined down to the leaves
     A = np.zeros(1, dtype=np.intp)
@@ -372,6 +381,7 @@ def _enumerate(h: _Hierarchy, r: float, max_side: float | None, slack: float,
     start, end = levels[-1][0], levels[-1][1]
     out = []
     radius = 3.0 * r + slack
+    total = 0
     # leaf pairs -> point pairs, in chunks of about `chunk` point pairs
     csum = np.cumsum((end[A] - start[A]) * (end[B] - start[B]))
     edges = [0] + (np.searchsorted(csum, np.arange(chunk, csum[-1], chunk), side="right").tolist()
@@ -404,6 +414,9 @@ def _enumerate(h: _Hierarchy, r: float, max_side: float | None, slack: float,
         m = kk > kb                          # each triple once: a < b < k along the curve
         if m.any():
             out.append(np.sort(h.order[np.stack([ka[m], kb[m], kk[m]], axis=1)], axis=1))
+            total += int(m.sum())
+            if limit is not None and total > limit:
+                raise _TooMany(total)
     if not out:
         return np.empty((0, 3), dtype=np.intp)
     return np.concatenate(out)
@@ -434,49 +447,56 @@ def _sample_upper_bound(prob: _Problem, h: _Hierarchy, need: int, n_pairs: int =
 # ------------------------------------------------------------------------------------ selection
 def _rank(prob: _Problem, tri: np.ndarray, q1: np.ndarray, q2: np.ndarray, need: int, q2_cover: float,
           eps_budget: list[int]):
-    """Rank feasible triangles; return (candidates, certified). ``q2_cover`` (m): every triangle with
-    Q2 <= q2_cover is in ``tri`` (inf: all of them)."""
+    """Rank the feasible triangles ``tri``; return (best ``need`` candidates, certified, gap bound).
+
+    ``q2_cover`` (m): every triangle with Q2 <= q2_cover is in ``tri`` (inf: all of them). Certified
+    means no other triangle can rank before the returned ones; otherwise ``gap`` bounds how much an
+    unseen triangle could lower the best score. With epsilon in the score, hulls are computed lazily
+    in order of a lower bound on the score (cheap per-triangle epsilon upper bounds), within budget."""
     w = prob.weights
     L = w.length or prob.length
-    if prob.criterion == "paper":
-        key = q2
-    else:
-        key = w.w_q1 * q1 + w.w_q2 * q2 / L
-    order = np.lexsort((tri[:, 2], tri[:, 1], tri[:, 0], key))
+    key = q2 if prob.criterion == "paper" else w.w_q1 * q1 + w.w_q2 * q2 / L
+    cover_key = q2_cover if prob.criterion == "paper" else w.w_q2 * q2_cover / L
     use_eps = prob.criterion == "weighted" and w.w_eps > 0
-    eps_ub = math.sqrt(1.0 + prob.mu ** 2)            # no L1 GWS ball is larger (force part of edges)
-    cover_key = (q2_cover if prob.criterion == "paper" else w.w_q2 * q2_cover / L)
     reach = prob.constraints.reach
     chosen: list[Candidate] = []
-    capped = False
+    if use_eps:
+        ub = epsilon_upper_bound(prob.P[tri], -prob.normals[tri], mu=prob.mu, center=prob.com,
+                                 torque_length=L) if len(tri) else np.zeros(0)
+        lb = key - w.w_eps * ub
+        unseen = cover_key - w.w_eps * EPSILON_BOUND_ANY_GRASP(prob.mu)     # any triangle not in tri
+    else:
+        lb = key
+        unseen = cover_key
+    order = np.lexsort((tri[:, 2], tri[:, 1], tri[:, 0], lb))
+    pool_lb = math.inf                 # lower bound on the score of candidates left unevaluated
     for o in order:
-        part = float(key[o])
-        if use_eps:
-            if len(chosen) >= need and part - w.w_eps * eps_ub > chosen[need - 1].score:
-                break
-            if eps_budget[0] <= 0:
-                capped = True
-                break
-        elif len(chosen) >= need:
+        if len(chosen) >= need and lb[o] > chosen[need - 1].score:
+            break
+        if use_eps and eps_budget[0] <= 0:
+            pool_lb = float(lb[o])
             break
         idx = tuple(int(x) for x in tri[o])
         if reach is not None and not bool(reach(prob.P[list(idx)].copy())):
             continue
         eps = None
+        score = float(key[o])
         if use_eps:
             eps = _epsilon(prob, idx)
             eps_budget[0] -= 1
-        score = part - (w.w_eps * eps if use_eps else 0.0)
+            score -= w.w_eps * eps
         chosen.append(Candidate(idx, float(q1[o]), float(q2[o]), score, eps))
         if use_eps:
             chosen.sort(key=lambda c: (c.score, c.indices))
-    chosen = chosen[:need] if use_eps else chosen
+            del chosen[need:]
     if not chosen:
-        return chosen, False
-    slack_key = cover_key - (w.w_eps * eps_ub if use_eps else 0.0)
-    certified = (not capped) and (
-        math.isinf(q2_cover) or (len(chosen) >= need and chosen[-1].score <= slack_key))
-    return chosen, certified
+        return chosen, False, math.inf
+    floor = min(pool_lb, unseen)
+    certified = len(chosen) >= need and chosen[-1].score <= floor if math.isfinite(floor) else pool_lb == math.inf
+    if math.isinf(q2_cover) and pool_lb == math.inf:
+        certified = True
+    gap = 0.0 if certified else max(0.0, chosen[0].score - floor)
+    return chosen, certified, gap
 
 
 def _epsilon(prob: _Problem, idx) -> float:
@@ -570,11 +590,11 @@ def brute_force_synthesis(points, com, *, normals=None, q1_max: float = 0.3, cri
         tris.append(tri[ok]); q1s.append(q1[ok]); q2s.append(q2[ok])
     tri, q1, q2 = np.concatenate(tris), np.concatenate(q1s), np.concatenate(q2s)
     budget = [10**12]
-    chosen, _ = _rank(prob, tri, q1, q2, need, math.inf, budget)
+    chosen, certified, gap = _rank(prob, tri, q1, q2, need, math.inf, budget)
     if not chosen:
         raise _no_feasible(prob)
-    stats = SearchStats("brute force", math.inf, 1, evaluated, 10**12 - budget[0])
-    return _finish(prob, chosen, int(n_runner_up), "none", True, stats, prefer_count=cnt)
+    stats = SearchStats("brute force", math.inf, 1, evaluated, 10**12 - budget[0], gap)
+    return _finish(prob, chosen, int(n_runner_up), "none", certified, stats, prefer_count=cnt)
 
 
 def synthesize(points, com, *, normals=None, q1_max: float = 0.3, criterion: str = "paper",
@@ -603,29 +623,34 @@ def synthesize(points, com, *, normals=None, q1_max: float = 0.3, criterion: str
     # the sampled Q2 is only a hint when Q2 alone does not rank (weighted) or a reach predicate filters
     r = min(r_hint, r_all) if math.isfinite(r_hint) else min(r_all, scale * 8.0 / len(d))
     budget = [int(prob.weights.max_eps_evaluations)]
+    use_eps = prob.criterion == "weighted" and prob.weights.w_eps > 0
     passes = evaluated = 0
+    chosen, certified, gap = [], False, math.inf
     while True:
+        try:
+            tri = _enumerate(h, r, prob.constraints.max_side, slack, limit=max_enumerated - evaluated)
+        except _TooMany:
+            if not chosen:
+                raise _no_feasible(prob, f" among the triangles with Q2 <= {r * 1e3:.3g} mm "
+                                   f"(more than max_enumerated={max_enumerated} to enumerate)") from None
+            break                        # keep the previous pass: not certified, gap reported
         passes += 1
-        tri = _enumerate(h, r, prob.constraints.max_side, slack)
         evaluated += len(tri)
-        if evaluated > max_enumerated:
-            raise _no_feasible(prob, f" among the {evaluated} triangles with Q2 <= {r * 1e3:.3g} mm "
-                               f"(max_enumerated={max_enumerated})")
         q1, q2, ok = evaluate_triangles(prob.P, prob.com, tri, q1_max=prob.q1_max, normals=prob.normals,
                                         constraints=prob.constraints)
         cover = math.inf if r >= r_all else r
-        chosen, certified = _rank(prob, tri[ok], q1[ok], q2[ok], need, cover, budget)
-        if certified or r >= r_all or budget[0] <= 0:
+        chosen, certified, gap = _rank(prob, tri[ok], q1[ok], q2[ok], need, cover, budget)
+        if certified or r >= r_all or (use_eps and budget[0] <= 0):
             break
         r_next = 2.0 * r
         if prob.criterion == "weighted" and len(chosen) >= need:
             w = prob.weights
             L = w.length or prob.length
-            kth = chosen[need - 1].score + (w.w_eps * math.sqrt(1 + prob.mu ** 2) if w.w_eps > 0 else 0.0)
+            kth = chosen[need - 1].score + (w.w_eps * EPSILON_BOUND_ANY_GRASP(prob.mu) if use_eps else 0.0)
             r_next = max(r_next, kth * L / w.w_q2 * (1 + 1e-9))
         r = min(r_next, r_all)
     if not chosen:
         raise _no_feasible(prob)
     stats = SearchStats("branch and bound", r, passes, evaluated,
-                        int(prob.weights.max_eps_evaluations) - budget[0])
+                        int(prob.weights.max_eps_evaluations) - budget[0], gap)
     return _finish(prob, chosen, int(n_runner_up), count_psi, bool(certified), stats)

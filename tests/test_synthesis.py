@@ -298,3 +298,30 @@ def test_no_feasible_triangle_is_a_clear_error():
     for fn in (synthesize, brute_force_synthesis):
         with pytest.raises(InputError, match="no triangle passes Q1"):
             fn(p, np.zeros(3), q1_max=0.3)
+
+
+# ------------------------------------------------------------------------------------------ CLI
+def test_cli_synth_writes_json_in_mm_and_png(tmp_path, capsys):
+    from orchestrator.cli import main
+
+    rc = main(["synth", "--shape", "sphere", "--points-from", "surface", "--nodes", "300",
+               "--runners-up", "2", "--out", str(tmp_path)])
+    assert rc == 0
+    import json
+
+    doc = json.loads((tmp_path / "synth.json").read_text())
+    pts = np.asarray(doc["points_mm"])
+    assert pts.shape == (3, 3)
+    np.testing.assert_allclose(np.linalg.norm(pts, axis=1), 40.0, rtol=0.02)     # on the 80 mm sphere
+    assert doc["q1"] <= 0.3 and doc["exact"] and len(doc["runners_up"]) == 2
+    assert doc["n_gamma"] == math.comb(300, 3)
+    assert (tmp_path / "synth.png").stat().st_size > 10_000
+    assert "Q2 (mm)" in capsys.readouterr().out
+
+
+def test_cli_synth_reports_bad_input_in_one_line(capsys):
+    from orchestrator.cli import main
+
+    assert main(["synth", "--q1-max", "3"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "q1_max" in err[0]
