@@ -147,3 +147,12 @@ def test_contacts_deep_below_the_palm_side_of_the_object_are_reported():
     tall = cylinder_points(half=0.25)
     res = solve_hand_pregrasp(p, n, object_points=tall)
     assert not res.ok and "extends" in res.reason
+
+
+@pytest.mark.parametrize("up", [(0, 0, 1.0), (0, 0, -1.0)])
+def test_palm_comes_from_the_up_side_when_both_sides_work(up):
+    p, n, obj = SPHERE
+    res = solve_hand_pregrasp(p, n, object_points=obj, up=up, coupled=False)
+    assert res.ok
+    assert np.dot(res.tcp.rotation[:, 2], up) == pytest.approx(-1.0)  # palm Z points down onto the object
+    assert np.dot(res.tcp.translation, up) > 0.04

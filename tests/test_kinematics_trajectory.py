@@ -47,13 +47,20 @@ def test_trajectory_is_smooth_within_speed_limits_and_ends_at_the_pregrasp(cube_
     assert list(dict.fromkeys(traj.phase)) == ["reach", "approach", "close"]
 
 
-def test_approach_is_a_straight_line_along_the_grasp_axis(cube_plan):
+def test_approach_is_a_straight_line_from_outside_the_object(cube_plan):
     g, traj = cube_plan
     idx = [i for i, ph in enumerate(traj.phase) if ph == "approach"]
     pts = np.array([arm.fk(traj.q_arm[i]).translation for i in idx[::5]])
-    axis = (POSE * g.tcp).rotation[:, 2]
-    off = np.cross(pts - pts[-1], axis)
-    assert np.max(np.linalg.norm(off, axis=1)) < 1e-3
+    direction = (pts[-1] - pts[0]) / np.linalg.norm(pts[-1] - pts[0])
+    assert np.max(np.linalg.norm(np.cross(pts - pts[-1], direction), axis=1)) < 1e-3
+    # starts on the line through C_O along the approach axis, beyond the object's bounding sphere
+    axis = -(POSE * g.tcp).rotation[:, 2]
+    c_o = POSE.translation
+    assert np.linalg.norm(np.cross(pts[0] - c_o, axis)) < 1e-4
+    assert np.dot(pts[0] - c_o, axis) > np.max(np.linalg.norm(CUBE[2], axis=1))
+    # fingers travel pre-shaped and close in the last phase
+    close = [i for i, ph in enumerate(traj.phase) if ph == "close"]
+    assert np.allclose(traj.q_hand[close[0] - 1, [1, 3, 5]], np.array(g.joints.inner) - math.radians(20))
 
 
 def test_collision_check_passes_and_detects_a_raised_table(cube_plan):

@@ -176,7 +176,9 @@ def solve_hand_pregrasp(points, normals, *, tip_radius: float = hand.TIP_RADIUS,
 
     ``object_points``: optional (N, 3) points of the object (mesh nodes, m) the palm must stay clear of;
     without them the palm may be placed inside the object. ``center``/``up`` pick the palm side when
-    the normals do not (see :func:`grasp_axis`). ``coupled``: True (default) holds every outer joint at
+    the normals do not (see :func:`grasp_axis`); both sides are solved and the best kept, a palm
+    under the object (approaching against ``up``, through the table) only when nothing else works;
+    ``up=None``: no such preference. ``coupled``: True (default) holds every outer joint at
     a third of its inner joint, as the counts command in free motion, so ``q_m`` reproduces ``joints``;
     False solves inner and outer independently (the finger reaches its goal exactly, the outer joint is
     then ahead of or behind the coupling by ``details['coupling_offset']``, a state the real hand reaches
@@ -188,6 +190,20 @@ def solve_hand_pregrasp(points, normals, *, tip_radius: float = hand.TIP_RADIUS,
     if center is None and object_points is not None:
         center = np.asarray(object_points, float).mean(axis=0)
     c_t, n_out = grasp_axis(p, n, center=center, up=up)
+    # both sides of the triangle are outside the object; try the preferred one, then the other, and keep
+    # the best: never from under the object (against ``up``) if avoidable, then solved, then least error
+    results = [_solve_side(p, n, c_t, side, tip_radius, object_points, accept, coupled) for side in (n_out, -n_out)]
+    up_v = None if up is None else np.asarray(up, float)
+
+    def rank(r):
+        below = up_v is not None and float(np.dot(-r.tcp.rotation[:, 2], up_v)) < -0.1
+        return (below, not r.ok, max(r.joint_error))
+
+    return min(results, key=rank)
+
+
+def _solve_side(p, n, c_t, n_out, tip_radius, object_points, accept, coupled) -> HandPregrasp:
+    """Algorithm 2 with the palm on the ``n_out`` side of the triangle."""
     base = frame_from_z(c_t, -n_out)  # psi = 0 palm frame at C_T (L = 0)
     targets = p + tip_radius * n
     t0_all = inverse_transform_points(base, targets)  # (3, 3), rows: input contacts

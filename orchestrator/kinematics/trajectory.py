@@ -1,10 +1,11 @@
 """Approach trajectory of the paper's Figure 9 and a simple collision check.
 
 Phases: ``reach`` (joint-space move from the initial configuration to a stand-off pose: TCP on the
-approach axis through the object's centre C_O, outside the object's bounding sphere by
-``standoff``, already oriented as for the grasp, fingers open at the grasp spread); ``approach``
-(straight TCP line along the approach axis to the pregrasp pose: TCP on the grasp axis, Z normal
-to the triangle); ``close`` (arm still, fingers from open to the pregrasp joints). Each phase is a
+line through the object's centre C_O along the approach axis (the triangle normal, outward),
+outside the object's bounding sphere by ``standoff``, already oriented as for
+the grasp, fingers pre-shaped: the pregrasp opened by 20 deg of inner joint); ``approach``
+(straight TCP line to the pregrasp pose: TCP at C_T + L * n on the grasp axis, Z normal to the
+triangle, so the TCP comes from outside the object and moves sideways by at most |C_T - C_O|); ``close`` (arm still, fingers from the pre-shape to the pregrasp joints). Each phase is a
 geometric path q(s), s in [0, 1], timed by a quintic s(t) (zero velocity and acceleration at its
 ends) whose duration keeps every joint within its top speed.
 
@@ -91,9 +92,22 @@ def _timed(path_s: np.ndarray, path_q: np.ndarray, vmax: np.ndarray, t0: float, 
     return t0 + t, q
 
 
-def plan_approach(grasp: HandPregrasp, base_T_obj: pin.SE3, q_start=None, *, object_points=None,
-                  standoff: float = 0.10, approach_samples: int = 40) -> Trajectory:
-    """Figure 9's motion for a solved hand pregrasp and an object pose (arm base frame)."""
+def preshape(joints: coupling.HandJoints, opening: float) -> coupling.HandJoints:
+    """The pregrasp opened by ``opening`` (rad) of inner joint, the outer joint a third of that (one
+    motor move of opening / (1/125 deg) counts), clamped at the open stops."""
+    inner = tuple(max(0.0, v - opening) for v in joints.inner)
+    outer = tuple(max(0.0, o - (i - ni) / 3.0) for i, ni, o in zip(joints.inner, inner, joints.outer))
+    return coupling.HandJoints(joints.spread, inner, outer)
+
+
+def plan_approach(grasp: HandPregrasp, base_T_obj: pin.SE3, q_start=None, *, object_points=None, center=None,
+                  standoff: float = 0.10, preshape_open: float = math.radians(20.0),
+                  approach_samples: int = 40) -> Trajectory:
+    """Figure 9's motion for a solved hand pregrasp and an object pose (arm base frame).
+
+    ``center``: the object's centre C_O in the object frame (default its origin). The fingers travel
+    pre-shaped, ``preshape_open`` short of the pregrasp (fully open fingers lie flat and sweep a
+    390 mm disc that a tilted palm drags through the table), and close to it in the last phase."""
     q_start = arm.HOME.copy() if q_start is None else np.asarray(q_start, float)
     goal = base_T_obj * grasp.tcp
     approach = -goal.rotation[:, 2]  # from the object out toward the palm
@@ -101,15 +115,16 @@ def plan_approach(grasp: HandPregrasp, base_T_obj: pin.SE3, q_start=None, *, obj
         raise InputError(f"the palm would approach from below (approach axis z = {approach[2]:.2f}): the path "
                          "would cross the table; choose another grasp or object pose", field="grasp")
     pts = grasp.contacts if object_points is None else np.asarray(object_points, float)
-    c_o = base_T_obj.translation
+    c_o = base_T_obj.act(np.zeros(3) if center is None else np.asarray(center, float))
     radius = float(np.max(np.linalg.norm(transform_points(base_T_obj, pts) - c_o, axis=1)))
-    # stand-off: on the grasp axis, outside the bounding sphere by `standoff`
+    # stand-off (the paper's "TCP on C_O"): on the line through C_O along the approach axis, outside the
+    # bounding sphere by `standoff`, and at least `standoff` beyond the pregrasp TCP along that axis
     along = float(np.dot(goal.translation - c_o, approach))
-    reach = pin.SE3(goal.rotation, goal.translation + max(0.0, radius + standoff - along) * approach)
+    reach = pin.SE3(goal.rotation, c_o + max(radius, along) * approach + standoff * approach)
     ik_goal_first = arm.solve_ik(reach, q_start)
     if not ik_goal_first.ok:
         raise InputError(f"stand-off pose unreachable: {ik_goal_first.reason}", field="object pose")
-    open_hand = _hand_vec(coupling.HandJoints(grasp.joints.spread, (0.0,) * 3, (0.0,) * 3))
+    open_hand = _hand_vec(preshape(grasp.joints, preshape_open))
     start_hand = np.zeros(7)
     vmax = np.concatenate([arm.VMAX, [FINGER_VMAX] * 7])
 
