@@ -27,8 +27,8 @@ def add_arguments(parser) -> None:
     parser.add_argument("--user-frame", nargs=6, type=float, default=[0.0] * 6, metavar=("X", "Y", "Z", "A", "B", "C"),
                         help="user frame WobjU in the arm base: mm and ZYZ deg (default: the base)")
     parser.add_argument("--object-radius-mm", type=float,
-                        help="bounding-sphere radius of the object about its origin when the JSON has no "
-                             "object_points_mm (default: farthest contact)")
+                        help="bounding-sphere radius of the object about its centre (com_mm, else the origin) "
+                             "when the JSON has no object_points_mm (default: farthest contact)")
     parser.add_argument("--table-z-mm", type=float,
                         help="table plane height in the user frame (default: the object's lowest point)")
     parser.add_argument("--tip-radius-mm", type=float, default=10.0, help="fingertip hemisphere radius (default 10)")
@@ -60,11 +60,11 @@ def _find(doc: dict, key: str):
 
 
 def _load_contacts(args):
-    """(points m, normals, object points m or None, source name)."""
+    """(points m, normals, object points m or None, centre of mass m or None, source name)."""
     if args.points:
         p = _parse_triplets(args.points, "--points") / 1000.0
         n = _parse_triplets(args.normals, "--normals") if args.normals else None
-        return p, n, None, "--points"
+        return p, n, None, None, "--points"
     if not args.contacts:
         raise InputError("give a contacts JSON file or --points", field="contacts")
     path = Path(args.contacts)
@@ -82,9 +82,13 @@ def _load_contacts(args):
         n = None if nrm is None else np.asarray(nrm, dtype=float).reshape(3, 3)
     except (TypeError, ValueError):
         raise InputError("points_mm and normals must be 3 x 3 numbers", source=str(path)) from None
-    obj = _find(doc, "object_points_mm")
-    obj = None if obj is None else np.asarray(obj, dtype=float).reshape(-1, 3) / 1000.0
-    return p, n, obj, str(path)
+    obj, com = _find(doc, "object_points_mm"), _find(doc, "com_mm")
+    try:
+        obj = None if obj is None else np.asarray(obj, dtype=float).reshape(-1, 3) / 1000.0
+        com = None if com is None else np.asarray(com, dtype=float).reshape(3) / 1000.0
+    except (TypeError, ValueError):
+        raise InputError("object_points_mm must be N x 3 numbers and com_mm 3 numbers", source=str(path)) from None
+    return p, n, obj, com, str(path)
 
 
 def _sphere_points(radius: float, n: int = 400) -> np.ndarray:
@@ -98,22 +102,24 @@ def run(args) -> int:
     from ..kinematics import arm, frames, trajectory
     from ..kinematics.hand_pregrasp import radial_normals, solve_hand_pregrasp
 
-    points, normals, obj_pts, source = _load_contacts(args)
+    points, normals, obj_pts, com, source = _load_contacts(args)
+    center = np.zeros(3) if com is None else com  # C_O; the object frame's origin unless synth gave com_mm
     if normals is None:
-        normals = radial_normals(points)
+        normals = radial_normals(points, center)
     bounding_sphere = obj_pts is None
     if bounding_sphere:
-        radius = args.object_radius_mm / 1000.0 if args.object_radius_mm else float(np.max(np.linalg.norm(points, axis=1)))
+        radius = (args.object_radius_mm / 1000.0 if args.object_radius_mm
+                  else float(np.max(np.linalg.norm(points - center, axis=1))))
         if not radius > 0:
             raise InputError("must be positive", field="--object-radius-mm")
-        obj_pts = _sphere_points(radius)
+        obj_pts = center + _sphere_points(radius)
     user_T_obj = frames.pose_from_user(args.object_pose[:3], args.object_pose[3:], field="--object-pose")
     base_T_user = frames.pose_from_user(args.user_frame[:3], args.user_frame[3:], field="--user-frame")
     base_T_obj = base_T_user * user_T_obj
     # "up" for the palm side: the user frame's Z (normal to the table) seen from the object frame
     up = base_T_obj.rotation.T @ base_T_user.rotation[:, 2]
     grasp = solve_hand_pregrasp(points, normals, tip_radius=args.tip_radius_mm / 1000.0, object_points=obj_pts,
-                                up=up, coupled=not args.independent)
+                                center=center, up=up, coupled=not args.independent)
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     tcp_base = base_T_obj * grasp.tcp
@@ -142,7 +148,7 @@ def run(args) -> int:
     code = 0
     if grasp.ok:
         q_start = np.radians(args.q_start) if args.q_start else arm.HOME
-        traj = trajectory.plan_approach(grasp, base_T_obj, q_start, object_points=obj_pts)
+        traj = trajectory.plan_approach(grasp, base_T_obj, q_start, object_points=obj_pts, center=center)
         obj_base = frames.transform_points(base_T_obj, obj_pts)
         table_z = (args.table_z_mm / 1000.0 + base_T_user.translation[2]) if args.table_z_mm is not None \
             else float(np.min(obj_base[:, 2]))
