@@ -10,7 +10,8 @@ Joint error of a finger: its exact inverse kinematics (own spread, independent i
 joints) against the joints the counts command (shared spread, finger 3 unspread, outer = inner/3);
 the largest of the three differences. A solution is accepted when every finger's error is under
 2 degrees (the paper's criterion). The spread errors depend on psi only; for each assignment psi
-is searched on a 1-degree grid, then L on a 1 mm grid, then both are refined together.
+is searched on a 1-degree grid, then L on a 1 mm grid, then both are refined together (Nelder-Mead)
+from the three best starts. The palm side: the preferred one (see :func:`grasp_axis`), else the other.
 """
 
 from __future__ import annotations
@@ -176,9 +177,9 @@ def solve_hand_pregrasp(points, normals, *, tip_radius: float = hand.TIP_RADIUS,
 
     ``object_points``: optional (N, 3) points of the object (mesh nodes, m) the palm must stay clear of;
     without them the palm may be placed inside the object. ``center``/``up`` pick the palm side when
-    the normals do not (see :func:`grasp_axis`); both sides are solved and the best kept, a palm
-    under the object (approaching against ``up``, through the table) only when nothing else works;
-    ``up=None``: no such preference. ``coupled``: True (default) holds every outer joint at
+    the normals do not (see :func:`grasp_axis`); if that side fails (or is under the object, against
+    ``up``), the other side is solved too and the better kept, a palm under the object only when
+    nothing else works; ``up=None``: no such preference. ``coupled``: True (default) holds every outer joint at
     a third of its inner joint, as the counts command in free motion, so ``q_m`` reproduces ``joints``;
     False solves inner and outer independently (the finger reaches its goal exactly, the outer joint is
     then ahead of or behind the coupling by ``details['coupling_offset']``, a state the real hand reaches
@@ -192,14 +193,16 @@ def solve_hand_pregrasp(points, normals, *, tip_radius: float = hand.TIP_RADIUS,
     c_t, n_out = grasp_axis(p, n, center=center, up=up)
     # both sides of the triangle are outside the object; try the preferred one, then the other, and keep
     # the best: never from under the object (against ``up``) if avoidable, then solved, then least error
-    results = [_solve_side(p, n, c_t, side, tip_radius, object_points, accept, coupled) for side in (n_out, -n_out)]
     up_v = None if up is None else np.asarray(up, float)
 
     def rank(r):
         below = up_v is not None and float(np.dot(-r.tcp.rotation[:, 2], up_v)) < -0.1
         return (below, not r.ok, max(r.joint_error))
 
-    return min(results, key=rank)
+    first = _solve_side(p, n, c_t, n_out, tip_radius, object_points, accept, coupled)
+    if rank(first)[:2] == (False, False):  # solved from the preferred side
+        return first
+    return min([first, _solve_side(p, n, c_t, -n_out, tip_radius, object_points, accept, coupled)], key=rank)
 
 
 def _solve_side(p, n, c_t, n_out, tip_radius, object_points, accept, coupled) -> HandPregrasp:
@@ -216,32 +219,35 @@ def _solve_side(p, n, c_t, n_out, tip_radius, object_points, accept, coupled) ->
     psi_grid = np.radians(np.arange(0.0, 360.0, 1.0))
     l_grid = np.arange(l_lo, L_RANGE[1] + 1e-9, 0.001)
 
-    best = None
+    # coarse: per assignment, the best local minima of the spread error over psi (independent of L;
+    # the grid is periodic), then the best L on the grid for each
+    starts = []
     for perm in itertools.permutations(range(3)):
         t0 = t0_all[list(perm)]
-        # spread and plane errors do not depend on L: pick psi first
-        e = _errors(t0, psi_grid, 0.1, coupled)
-        spread_err = np.max(e["spread"], axis=-1)
-        # the best local minima of the spread error over psi (the grid is periodic)
+        spread_err = np.max(_errors(t0, psi_grid, 0.1, coupled)["spread"], axis=-1)
         minima = np.nonzero((spread_err <= np.roll(spread_err, 1)) & (spread_err <= np.roll(spread_err, -1)))[0]
         for i in minima[np.argsort(spread_err[minima])][:3]:
             if spread_err[i] > max(4 * accept, math.radians(10)):
                 continue
-            ee = _errors(t0, psi_grid[i], l_grid, coupled)
-            j = int(np.argmin(ee["cost"]))
-            x0 = np.array([psi_grid[i], l_grid[j]])
+            cost_l = _errors(t0, psi_grid[i], l_grid, coupled)["cost"]
+            j = int(np.argmin(cost_l))
+            starts.append((float(cost_l[j]), perm, np.array([psi_grid[i], l_grid[j]])))
+    # fine: refine psi and L together from the three best starts
+    best = None
+    for _, perm, x0 in sorted(starts, key=lambda s: s[0])[:3]:
+        t0 = t0_all[list(perm)]
 
-            def cost(x, t0=t0):
-                if not (l_lo <= x[1] <= L_RANGE[1]):
-                    return 1e3 + abs(x[1])
-                v = float(_errors(t0, x[0], x[1], coupled)["cost"])
-                return v if math.isfinite(v) else 1e3
-            res = minimize(cost, x0, method="Nelder-Mead",
-                           options={"xatol": 1e-6, "fatol": 1e-7, "initial_simplex": [x0, x0 + [0.01, 0], x0 + [0, 0.002]]})
-            x = res.x if res.fun <= cost(x0) else x0
-            score = cost(x)
-            if best is None or score < best[0]:
-                best = (score, perm, float(x[0]), float(x[1]))
+        def cost(x, t0=t0):
+            if not (l_lo <= x[1] <= L_RANGE[1]):
+                return 1e3 + abs(x[1])
+            v = float(_errors(t0, x[0], x[1], coupled)["cost"])
+            return v if math.isfinite(v) else 1e3
+        res = minimize(cost, x0, method="Nelder-Mead",
+                       options={"xatol": 1e-6, "fatol": 1e-7, "initial_simplex": [x0, x0 + [0.01, 0], x0 + [0, 0.002]]})
+        x = res.x if res.fun <= cost(x0) else x0
+        score = cost(x)
+        if best is None or score < best[0]:
+            best = (score, perm, float(x[0]), float(x[1]))
     if best is None:  # no assignment even gets the spreads within 10 deg
         return _unreachable_plane(p, n, c_t, n_out, base, targets, t0_all, tip_radius, psi_grid, coupled)
     return _result(best[1], best[2], best[3], p, n, base, targets, t0_all, tip_radius, accept, l_lo, coupled)
@@ -301,7 +307,7 @@ def hand_can_reach(points, normals, *, tip_radius: float = hand.TIP_RADIUS, obje
     """Conservative reach predicate for filtering grasp triangles: True only if the full solver accepts.
 
     Cheap necessary checks (tip goals within the hand's reach of the palm axis) reject most triangles
-    in microseconds; the others run :func:`solve_hand_pregrasp` (about 50-100 ms)."""
+    in a fraction of a millisecond; the others run :func:`solve_hand_pregrasp` (tens of ms)."""
     try:
         p, n = check_contacts(points, normals)
     except InputError:
