@@ -14,7 +14,6 @@ frame kT (A3 along the distal link, D3 toward its inner face). The BH8 tip is a 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
 from functools import lru_cache
 from importlib import resources
 
