@@ -76,6 +76,10 @@ _SEARCH_MAX_RUNS = 16
 #: Objects bigger than this (m) are almost certainly given in mm by mistake.
 _MAX_OBJECT_SIZE = 2.0
 _MIN_OBJECT_SIZE = 1e-3
+#: Seconds a surface file's remeshing may take before its gmsh process is stopped.
+FILE_MESH_TIMEOUT = 120.0
+#: Input surfaces with fewer triangles are subdivided (midpoints) before gmsh reparametrises them.
+_MIN_INPUT_FACES = 200
 #: Relative volume error beyond which a MeshWarning says the mesh is too coarse for the shape.
 COARSE_VOLUME_ERROR = 0.10
 #: Quantum of the content hash (m).
@@ -86,6 +90,10 @@ _GMSH_LOCK = threading.Lock()
 
 class MeshError(InputError):
     """A mesh that cannot be made or used: bad file, open surface, degenerate tets, unreachable size."""
+
+    def __init__(self, message: str, *, source: str | None = None, field: str | None = None):
+        self.detail = message
+        super().__init__(message, source=source, field=field)
 
 
 class MeshWarning(UserWarning):
@@ -385,6 +393,9 @@ class TetMesh:
                 h.update(np.ascontiguousarray(arr).tobytes())
             self._cache["hash"] = h.hexdigest()
         return self._cache["hash"]
+
+    def __reduce__(self):  # pickle through the constructor: arrays read-only again, mesh re-validated
+        return (TetMesh, (self.nodes, self.tets, self.surface_faces, self.name, self.exact_volume))
 
     def __eq__(self, other) -> bool:
         if not isinstance(other, TetMesh):
@@ -721,7 +732,14 @@ def load_surface(path, *, scale: float = 1e-3):
         raise MeshError(f"cannot parse as {ext.upper()} ({type(exc).__name__}: {exc})", source=src) from None
     if not isinstance(loaded, trimesh.Trimesh) or len(loaded.faces) == 0:
         raise MeshError(f"cannot parse as {ext.upper()}: no triangles found", source=src)
-    surf = loaded
+    # geometry only: vertices merged by position (not split at texture seams), degenerate and
+    # duplicate faces removed
+    surf = trimesh.Trimesh(np.asarray(loaded.vertices, dtype=np.float64), np.asarray(loaded.faces),
+                           process=True, validate=True)
+    if len(surf.faces) == 0:
+        raise MeshError(f"cannot parse as {ext.upper()}: only degenerate triangles", source=src)
+    if not np.all(np.isfinite(surf.vertices)):
+        raise MeshError("vertices with NaN or infinite coordinates", source=src)
     surf.remove_unreferenced_vertices()
     if not surf.is_watertight:
         e = np.sort(surf.edges, axis=1)
@@ -749,19 +767,38 @@ def load_surface(path, *, scale: float = 1e-3):
 
 
 def mesh_file(path, *, scale: float = 1e-3, target_nodes: int | None = None,
-              edge_length: float | None = None) -> TetMesh:
+              edge_length: float | None = None, timeout: float | None = None) -> TetMesh:
     """Tetrahedral mesh of the closed surface in ``path`` (STL, OBJ, PLY, ... through trimesh).
 
     ``scale`` is metres per file unit (default 1e-3: the file is in mm). The surface is remeshed by
     gmsh (classified at 40 deg feature angle, reparametrised) at the size that gives ``target_nodes``
     (default 200) or at ``edge_length`` (m). Frame: the file's axes (z up), translated so the centre
     of mass is at the origin. ``exact_volume`` is the input surface's volume.
+
+    gmsh runs in a child process stopped after ``timeout`` seconds (default ``FILE_MESH_TIMEOUT``):
+    on surfaces it cannot reparametrise it may loop or crash, and that must not take the caller down.
     """
     surf = load_surface(path, scale=scale)
-    src = str(path)
-    vertices = np.asarray(surf.vertices, dtype=np.float64)
-    faces = np.asarray(surf.faces, dtype=np.int64)
-    volume = float(surf.volume)
+    # gmsh's reparametrisation can loop on very coarse surfaces (a 4-triangle tetrahedron does):
+    # midpoint subdivision adds triangles without changing the geometry
+    while len(surf.faces) < _MIN_INPUT_FACES:
+        surf = surf.subdivide()
+    request = {
+        "vertices": np.asarray(surf.vertices, dtype=np.float64),
+        "faces": np.asarray(surf.faces, dtype=np.int64),
+        "volume": float(surf.volume),
+        "src": str(path),
+        "name": Path(path).stem,
+        "target_nodes": target_nodes,
+        "edge_length": edge_length,
+    }
+    limit = FILE_MESH_TIMEOUT if timeout is None else float(timeout)
+    return _run_isolated(request, limit)
+
+
+def _mesh_surface(req: dict) -> TetMesh:
+    """Remesh a checked surface (metres) in this process; the work of mesh_file's child process."""
+    vertices, faces, src = req["vertices"], req["faces"], req["src"]
 
     def build(gmsh):
         s = gmsh.model.addDiscreteEntity(2)
@@ -776,8 +813,64 @@ def mesh_file(path, *, scale: float = 1e-3, target_nodes: int | None = None,
         gmsh.model.geo.addVolume([loop])
         gmsh.model.geo.synchronize()
 
-    name = Path(path).stem
-    return _resolve_size(build, volume, src, name, volume, target_nodes, edge_length, DEFAULT_FILE_NODES)
+    return _resolve_size(build, req["volume"], src, req["name"], req["volume"], req["target_nodes"],
+                         req["edge_length"], DEFAULT_FILE_NODES)
+
+
+def _run_isolated(request: dict, timeout: float) -> TetMesh:
+    import pickle
+    import subprocess
+    import sys
+    import tempfile
+
+    src = request["src"]
+    root = str(Path(__file__).resolve().parents[1])
+    env = dict(os.environ)
+    env["PYTHONPATH"] = root + (os.pathsep + env["PYTHONPATH"] if env.get("PYTHONPATH") else "")
+    with tempfile.TemporaryDirectory(prefix="softgrasp-mesh-") as tmp:
+        inp, out = Path(tmp) / "request.pkl", Path(tmp) / "result.pkl"
+        with open(inp, "wb") as f:
+            pickle.dump(request, f)
+        cmd = [sys.executable, "-c", "import sys; from orchestrator.meshing import _worker; _worker(*sys.argv[1:])",
+               str(inp), str(out)]
+        try:
+            proc = subprocess.run(cmd, env=env, cwd=root, capture_output=True, text=True, timeout=timeout)
+        except subprocess.TimeoutExpired:
+            raise MeshError(f"gmsh did not finish remeshing within {timeout:g} s (it can loop on surfaces it "
+                            "cannot reparametrise); smooth or simplify the surface, or give a larger timeout",
+                            source=src) from None
+        if not out.exists():
+            tail = " | ".join((proc.stderr or "").strip().splitlines()[-3:])
+            raise MeshError(f"the meshing process failed (exit code {proc.returncode}): {tail}", source=src)
+        with open(out, "rb") as f:
+            result = pickle.load(f)
+    for message in result["warnings"]:
+        warnings.warn(message, MeshWarning, stacklevel=3)
+    if result["error"] is not None:
+        detail, source, fld = result["error"]
+        raise MeshError(detail, source=source, field=fld)
+    return TetMesh(result["nodes"], result["tets"], result["faces"], name=result["name"],
+                   exact_volume=result["exact_volume"])
+
+
+def _worker(request_path: str, result_path: str) -> None:
+    """Child-process entry of mesh_file: read the request, mesh, write the result (arrays or error)."""
+    import pickle
+
+    with open(request_path, "rb") as f:
+        request = pickle.load(f)
+    result: dict = {"error": None}
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always", MeshWarning)
+        try:
+            mesh = _mesh_surface(request)
+            result.update(nodes=np.array(mesh.nodes), tets=np.array(mesh.tets), faces=np.array(mesh.surface_faces),
+                          name=mesh.name, exact_volume=mesh.exact_volume)
+        except MeshError as exc:
+            result["error"] = (exc.detail, exc.source, exc.field)
+    result["warnings"] = [str(w.message) for w in caught if issubclass(w.category, MeshWarning)]
+    with open(result_path, "wb") as f:
+        pickle.dump(result, f)
 
 
 # --------------------------------------------------------------------------------------------------

@@ -385,3 +385,12 @@ def test_report_cli(capsys):
     assert "cube-80mm" in out and "edges (springs)" in out
     assert _main([str(DATA / "open_box.stl")]) == 2
     assert "not watertight" in capsys.readouterr().out
+
+
+def test_coarse_input_surface_and_timeout():
+    m = mesh_file(DATA / "tetra.stl", target_nodes=60)  # 4 triangles: subdivided before gmsh
+    assert abs(len(m.nodes) - 60) <= 9
+    assert m.volume() == pytest.approx(30e-3**3 / 6, rel=1e-9)  # flat faces: meshed exactly
+    with pytest.raises(MeshError, match="did not finish remeshing within") as info:
+        mesh_file(PEANUT, timeout=0.01)  # gmsh runs in a child process, stopped at the timeout
+    assert str(PEANUT) in str(info.value)

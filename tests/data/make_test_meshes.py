@@ -7,6 +7,8 @@ Writes (deterministically, from trimesh primitives; file units are mm):
   about the x axis: length 120 mm, lobe diameter ~50 mm, waist diameter ~36 mm, 600 faces, closed;
 - tests/data/capsule.obj, tests/data/peanut.ply: valid closed surfaces in other formats;
 - tests/data/torus.stl: a torus (R 40 mm, r 15 mm, genus 1);
+- tests/data/tetra.stl: a 4-triangle tetrahedron, 30 mm legs (coarse input: gmsh loops on it
+  unless it is subdivided first);
 - tests/data/open_box.stl: a 40 mm cube with one face removed (not watertight);
 - tests/data/two_bodies.stl: two disjoint 20 mm cubes;
 - tests/data/garbage.stl: text that is not an STL;
@@ -48,6 +50,8 @@ def main() -> None:
     trimesh.creation.capsule(height=60.0, radius=20.0, count=[12, 12]).export(DATA / "capsule.obj")
     trimesh.creation.torus(major_radius=40.0, minor_radius=15.0, major_sections=32,
                            minor_sections=16).export(DATA / "torus.stl")
+    trimesh.Trimesh([[0, 0, 0], [30, 0, 0], [0, 30, 0], [0, 0, 30]],
+                     [[0, 2, 1], [0, 1, 3], [1, 2, 3], [0, 3, 2]]).export(DATA / "tetra.stl")
     box = trimesh.creation.box(extents=(40.0, 40.0, 40.0))
     keep = np.ones(len(box.faces), dtype=bool)
     keep[np.flatnonzero(box.face_normals[:, 2] > 0.5)] = False  # drop the top face (2 triangles)
