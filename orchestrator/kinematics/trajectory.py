@@ -121,20 +121,20 @@ def plan_approach(grasp: HandPregrasp, base_T_obj: pin.SE3, q_start=None, *, obj
     # bounding sphere by `standoff`, and at least `standoff` beyond the pregrasp TCP along that axis
     along = float(np.dot(goal.translation - c_o, approach))
     reach = pin.SE3(goal.rotation, c_o + max(radius, along) * approach + standoff * approach)
-    ik_goal_first = arm.solve_ik(reach, q_start)
-    if not ik_goal_first.ok:
-        raise InputError(f"stand-off pose unreachable: {ik_goal_first.reason}", field="object pose")
-    open_hand = _hand_vec(preshape(grasp.joints, preshape_open))
-    start_hand = np.zeros(7)
+    ik_standoff = arm.solve_ik(reach, q_start)
+    if not ik_standoff.ok:
+        raise InputError(f"stand-off pose unreachable: {ik_standoff.reason}", field="object pose")
+    preshaped = _hand_vec(preshape(grasp.joints, preshape_open))
+    start_hand = np.zeros(7)  # the hand starts fully open, unspread
     vmax = np.concatenate([arm.VMAX, [FINGER_VMAX] * 7])
 
     # reach: joint-space straight line
     s1 = np.linspace(0.0, 1.0, 2)
-    p1 = np.vstack([np.concatenate([q_start, start_hand]), np.concatenate([ik_goal_first.q, open_hand])])
+    p1 = np.vstack([np.concatenate([q_start, start_hand]), np.concatenate([ik_standoff.q, preshaped])])
     t1, q1 = _timed(s1, p1, vmax, 0.0)
     # approach: TCP straight line, IK at each sample from the previous one
     s2 = np.linspace(0.0, 1.0, approach_samples)
-    qs, q_prev = [], ik_goal_first.q
+    qs, q_prev = [], ik_standoff.q
     for s in s2:
         M = pin.SE3(goal.rotation, reach.translation + s * (goal.translation - reach.translation))
         r = arm.solve_ik(M, q_prev, seeds=0)
@@ -145,11 +145,11 @@ def plan_approach(grasp: HandPregrasp, base_T_obj: pin.SE3, q_start=None, *, obj
                              field="object pose")
         qs.append(r.q)
         q_prev = r.q
-    p2 = np.hstack([np.array(qs), np.tile(open_hand, (len(s2), 1))])
+    p2 = np.hstack([np.array(qs), np.tile(preshaped, (len(s2), 1))])
     t2, q2 = _timed(s2, p2, vmax, t1[-1])
-    # close: fingers from open to the pregrasp joints, coupled (outer a third of inner) then the rest
+    # close: fingers from the pre-shape to the pregrasp joints (one motor move per finger), arm still
     final_hand = _hand_vec(grasp.joints)
-    p3 = np.vstack([np.concatenate([qs[-1], open_hand]), np.concatenate([qs[-1], final_hand])])
+    p3 = np.vstack([np.concatenate([qs[-1], preshaped]), np.concatenate([qs[-1], final_hand])])
     t3, q3 = _timed(s1, p3, vmax, t2[-1])
     t = np.concatenate([t1, t2[1:], t3[1:]])
     q = np.vstack([q1, q2[1:], q3[1:]])
