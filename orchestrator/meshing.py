@@ -96,6 +96,10 @@ class MeshError(InputError):
         super().__init__(message, source=source, field=field)
 
 
+class _GeometryError(MeshError):
+    """The geometry itself failed (not the mesh at one size): the size search does not retry."""
+
+
 class MeshWarning(UserWarning):
     """A mesh that was made but approximates the solid poorly (volume off by more than 10 %)."""
 
@@ -472,7 +476,12 @@ def _gmsh_tets(build, h: float, where: str) -> tuple[np.ndarray, np.ndarray]:
             gmsh.option.setNumber("General.Verbosity", 0)
             gmsh.option.setNumber("General.NumThreads", 1)
             gmsh.model.add(f"softgrasp-{os.getpid()}-{threading.get_ident()}")
-            build(gmsh)
+            try:
+                build(gmsh)
+            except MeshError:
+                raise
+            except Exception as exc:
+                raise _GeometryError(f"gmsh cannot build the geometry: {exc}", source=where) from None
             for opt, val in (
                 ("Mesh.MeshSizeMin", h), ("Mesh.MeshSizeMax", h),
                 ("Mesh.MeshSizeFromCurvature", 0), ("Mesh.MeshSizeExtendFromBoundary", 0),
@@ -545,6 +554,8 @@ def _resolve_size(build, volume, where, name, exact, target_nodes, edge_length, 
         if mesh is None:
             try:
                 mesh = _mesh_at_size(build, key, where, name, exact)
+            except _GeometryError:
+                raise  # not a matter of size
             except MeshError as exc:  # gmsh failed or made a degenerate tet at this size: nudge it
                 failure = exc
                 h = key * (0.8 if best is None else 0.97)
@@ -808,7 +819,7 @@ def _mesh_surface(req: dict) -> TetMesh:
             gmsh.model.mesh.classifySurfaces(math.radians(40.0), True, True, math.pi)
             gmsh.model.mesh.createGeometry()
         except Exception as exc:
-            raise MeshError(f"gmsh cannot reparametrise the surface: {exc}", source=src) from None
+            raise _GeometryError(f"gmsh cannot reparametrise the surface: {exc}", source=src) from None
         loop = gmsh.model.geo.addSurfaceLoop([t for _, t in gmsh.model.getEntities(2)])
         gmsh.model.geo.addVolume([loop])
         gmsh.model.geo.synchronize()
