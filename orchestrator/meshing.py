@@ -18,6 +18,10 @@ Conventions of every mesh this module returns:
   The same call therefore gives a bit-identical mesh, and ``content_hash`` identifies it (FMUs are
   cached by it).
 
+A TetMesh is the rest (undeformed) configuration; its constructor refuses zero/negative-volume and
+sliver tets. User surfaces are remeshed in a child process with a timeout (``mesh_file``), because
+gmsh can loop or crash on surfaces it cannot reparametrise; primitives are meshed in-process.
+
 Size matters: each node is 3 second-order ODEs and each edge a spring in the generated Modelica
 model, so ask for as few nodes as the task needs; ``MeshQuality.n_edges`` is the spring count.
 """
