@@ -27,7 +27,7 @@ from scipy.spatial import ConvexHull, QhullError
 from .errors import InputError
 
 __all__ = ["GraspQuality", "primitive_wrenches", "grasp_quality", "epsilon_quality", "epsilon_upper_bound",
-           "EPSILON_BOUND_ANY_GRASP"]
+           "EPSILON_BOUND_ANY_GRASP", "epsilon_bound_for_surface"]
 
 
 @dataclass(frozen=True)
@@ -153,6 +153,39 @@ def epsilon_upper_bound(points, normals_inward, *, mu: float, center, torque_len
         tang = np.sqrt(np.maximum(np.einsum("mkj,mkj->mk", g, g) - ng * ng, 0.0))
         best = np.minimum(best, np.max(ng + mu * tang, axis=1))
     return np.maximum(best, 0.0)
+
+
+def _unit_directions() -> np.ndarray:
+    """The 26 directions of a 3x3x3 stencil (axes, face and body diagonals), unit length."""
+    g = np.array([(i, j, k) for i in (-1, 0, 1) for j in (-1, 0, 1) for k in (-1, 0, 1) if (i, j, k) != (0, 0, 0)],
+                 dtype=float)
+    return g / np.linalg.norm(g, axis=1, keepdims=True)
+
+
+def epsilon_bound_for_surface(points, normals_inward, *, mu: float, center, torque_length: float) -> float:
+    """An upper bound on the epsilon of *every* grasp with contacts among ``points`` (N, 3) m.
+
+    For a fixed direction u, any grasp's support h(u) is at most the largest single-contact term
+    max_j [n_j.g_j + mu sqrt(|g_j|^2 - (n_j.g_j)^2)] over all N points (see
+    :func:`epsilon_upper_bound`), so epsilon <= min over u of that maximum. Pure-torque directions
+    make it useful (on a sphere it is about mu); pure forces only give sqrt(1 + mu^2)."""
+    p = np.asarray(points, dtype=float)
+    n = np.asarray(normals_inward, dtype=float)
+    r = p - np.asarray(center, dtype=float)
+    best = EPSILON_BOUND_ANY_GRASP(mu)
+    dirs = _unit_directions()
+    for b in dirs:                                   # pure torques
+        g = np.cross(b, r) / torque_length
+        ng = np.einsum("ij,ij->i", n, g)
+        tang = np.sqrt(np.maximum(np.einsum("ij,ij->i", g, g) - ng * ng, 0.0))
+        best = min(best, float(np.max(ng + mu * tang)))
+    for a in dirs:                                   # force + torque mixes
+        for b in dirs[::3]:
+            g = (a + np.cross(b, r) / torque_length) / math.sqrt(2.0)
+            ng = np.einsum("ij,ij->i", n, g)
+            tang = np.sqrt(np.maximum(np.einsum("ij,ij->i", g, g) - ng * ng, 0.0))
+            best = min(best, float(np.max(ng + mu * tang)))
+    return max(best, 0.0)
 
 
 def grasp_quality(points, normals_inward, *, mu: float = 0.5, n_edges: int = 8, center=None,

@@ -31,7 +31,7 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 from .errors import InputError
-from .grasp_quality import (EPSILON_BOUND_ANY_GRASP, GraspQuality, epsilon_quality, epsilon_upper_bound,
+from .grasp_quality import (GraspQuality, epsilon_bound_for_surface, epsilon_quality, epsilon_upper_bound,
                             grasp_quality, primitive_wrenches)
 
 __all__ = [
@@ -141,6 +141,7 @@ class _Problem:
     n_edges: int
     length: float                 # m, object max radius from the COM
     active: np.ndarray            # indices passing the point-wise constraints
+    eps_global: float             # upper bound on the epsilon of any grasp (weighted criterion)
 
 
 def _validate(points, com, normals, q1_max, criterion, weights, constraints, mu, n_edges) -> _Problem:
@@ -214,7 +215,11 @@ def _validate(points, com, normals, q1_max, criterion, weights, constraints, mu,
         if len(active) < 3:
             raise InputError(f"only {len(active)} points lie above the table plane z > "
                              f"{k.z_table + k.table_margin:g} m", field="constraints.z_table")
-    return _Problem(P, c, N, q1m, criterion, w, k, float(mu), int(n_edges), length, active)
+    eps_global = math.inf
+    if criterion == "weighted" and w.w_eps > 0:
+        eps_global = epsilon_bound_for_surface(P[active], -N[active], mu=float(mu), center=c,
+                                               torque_length=w.length or length)
+    return _Problem(P, c, N, q1m, criterion, w, k, float(mu), int(n_edges), length, active, eps_global)
 
 
 # ------------------------------------------------------------------------------------ metrics
@@ -405,7 +410,11 @@ def _enumerate(h: _Hierarchy, r: float, max_side: float | None, slack: float,
         kb = [b[~full][rows]]
         kk = [idx[~full][rows, cols]]
         if full.any():                       # more than kq neighbours: ask for all of them
-            lists = h.tree.query_ball_point(t[full], radius)      # rare: all points, filtered below
+            if limit is not None:            # count first: the lists can be huge at large radii
+                more = int(h.tree.query_ball_point(t[full], radius, return_length=True).sum())
+                if total + more > limit:
+                    raise _TooMany(total + more)
+            lists = h.tree.query_ball_point(t[full], radius)      # all points, filtered below
             lens = np.fromiter((len(x) for x in lists), dtype=np.intp, count=len(lists))
             ka.append(np.repeat(a[full], lens))
             kb.append(np.repeat(b[full], lens))
@@ -420,6 +429,20 @@ def _enumerate(h: _Hierarchy, r: float, max_side: float | None, slack: float,
     if not out:
         return np.empty((0, 3), dtype=np.intp)
     return np.concatenate(out)
+
+
+def _likely_count(prob: _Problem, r: float, samples: int = 20_000) -> float:
+    """A generous (mean + 3 sigma) Monte Carlo estimate of the triangles with Q2 <= r (seeded)."""
+    act = prob.active
+    n = len(act)
+    total = math.comb(n, 3)
+    if total <= samples:
+        return float(total)
+    rng = np.random.default_rng(1)
+    t = act[rng.integers(0, n, size=(samples, 3))]
+    g = prob.P[t].sum(axis=1) / 3.0 - prob.com
+    hits = int(np.sum(np.einsum("ij,ij->i", g, g) <= r * r))
+    return (hits + 3.0 * math.sqrt(hits) + 3.0) / samples * total
 
 
 def _sample_upper_bound(prob: _Problem, h: _Hierarchy, need: int, n_pairs: int = 20_000):
@@ -464,7 +487,7 @@ def _rank(prob: _Problem, tri: np.ndarray, q1: np.ndarray, q2: np.ndarray, need:
         ub = epsilon_upper_bound(prob.P[tri], -prob.normals[tri], mu=prob.mu, center=prob.com,
                                  torque_length=L) if len(tri) else np.zeros(0)
         lb = key - w.w_eps * ub
-        unseen = cover_key - w.w_eps * EPSILON_BOUND_ANY_GRASP(prob.mu)     # any triangle not in tri
+        unseen = cover_key - w.w_eps * prob.eps_global                      # any triangle not in tri
     else:
         lb = key
         unseen = cover_key
@@ -600,7 +623,7 @@ def brute_force_synthesis(points, com, *, normals=None, q1_max: float = 0.3, cri
 def synthesize(points, com, *, normals=None, q1_max: float = 0.3, criterion: str = "paper",
                weights: Weights = Weights(), constraints: SynthesisConstraints = SynthesisConstraints(),
                n_runner_up: int = 5, mu: float = 0.5, n_edges: int = 8, count_psi: str = "auto",
-               max_enumerated: int = 50_000_000) -> GraspSynthesis:
+               max_enumerated: int = 5_000_000) -> GraspSynthesis:
     """Algorithm 1, exact, without enumerating all C(N, 3) triangles.
 
     ``points`` (N, 3) m surface points, ``com`` (3,) m centre of mass (from the volume mesh),
@@ -608,6 +631,9 @@ def synthesize(points, com, *, normals=None, q1_max: float = 0.3, criterion: str
     ``q1_max`` in [0, 2], ``criterion`` "paper" (min Q2 among Q1 <= q1_max) or "weighted" (see
     :class:`Weights`), ``mu``/``n_edges`` the friction model of the quality metrics, ``count_psi``
     "auto" (exact when C(N,3) <= 2e6, else a Monte Carlo estimate), "exact", "estimate" or "none".
+    ``max_enumerated`` bounds the triangles enumerated (memory: about 60 bytes each); when it stops the
+    search early the result is flagged ``exact=False`` with ``stats.gap_bound`` (only the weighted
+    criterion with epsilon, or a very selective ``reach``, needs that many).
     Raises InputError when no triangle is feasible (or none among ``max_enumerated`` enumerated)."""
     prob = _validate(points, com, normals, q1_max, criterion, weights, constraints, mu, n_edges)
     if count_psi not in ("auto", "exact", "estimate", "none"):
@@ -628,13 +654,19 @@ def synthesize(points, com, *, normals=None, q1_max: float = 0.3, criterion: str
     chosen, certified, gap = [], False, math.inf
     while True:
         try:
-            tri = _enumerate(h, r, prob.constraints.max_side, slack, limit=max_enumerated - evaluated)
+            if r >= r_all:                   # everything: plain enumeration is cheaper than the tree
+                if math.comb(len(act), 3) > max_enumerated - evaluated:
+                    raise _TooMany(math.comb(len(act), 3))
+                tri = np.concatenate(list(_all_triangles(act)))
+            else:
+                tri = _enumerate(h, r, prob.constraints.max_side, slack, limit=max_enumerated - evaluated)
         except _TooMany:
             if not chosen:
                 raise _no_feasible(prob, f" among the triangles with Q2 <= {r * 1e3:.3g} mm "
                                    f"(more than max_enumerated={max_enumerated} to enumerate)") from None
             break                        # keep the previous pass: not certified, gap reported
         passes += 1
+        r_done = r
         evaluated += len(tri)
         q1, q2, ok = evaluate_triangles(prob.P, prob.com, tri, q1_max=prob.q1_max, normals=prob.normals,
                                         constraints=prob.constraints)
@@ -646,11 +678,17 @@ def synthesize(points, com, *, normals=None, q1_max: float = 0.3, criterion: str
         if prob.criterion == "weighted" and len(chosen) >= need:
             w = prob.weights
             L = w.length or prob.length
-            kth = chosen[need - 1].score + (w.w_eps * EPSILON_BOUND_ANY_GRASP(prob.mu) if use_eps else 0.0)
+            kth = chosen[need - 1].score + (w.w_eps * prob.eps_global if use_eps else 0.0)
             r_next = max(r_next, kth * L / w.w_q2 * (1 + 1e-9))
-        r = min(r_next, r_all)
+        r_next = min(r_next, r_all)
+        if _likely_count(prob, r_next) > max_enumerated - evaluated:
+            if not chosen:
+                raise _no_feasible(prob, f" among the triangles with Q2 <= {r * 1e3:.3g} mm "
+                                   f"(more than max_enumerated={max_enumerated} to enumerate)")
+            break                            # not certified: gap reported
+        r = r_next
     if not chosen:
         raise _no_feasible(prob)
-    stats = SearchStats("branch and bound", r, passes, evaluated,
+    stats = SearchStats("branch and bound", r_done, passes, evaluated,
                         int(prob.weights.max_eps_evaluations) - budget[0], gap)
     return _finish(prob, chosen, int(n_runner_up), count_psi, bool(certified), stats)
