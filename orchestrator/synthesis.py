@@ -362,7 +362,6 @@ def _enumerate(h: _Hierarchy, r: float, max_side: float | None, slack: float,
     # pairs of cells at level 0 (the root with itself), refined down to the leaves
     A = np.zeros(1, dtype=np.intp)
     B = np.zeros(1, dtype=np.intp)
-    eq = np.ones(1, dtype=bool)
     for L in range(len(levels) - 1):
         _s, _e, _c, _r, clo, chi = levels[L]
         A2, B2 = _expand(clo[A], chi[A], clo[B], chi[B], A == B)

@@ -126,3 +126,24 @@ def test_bad_contacts_name_the_field():
     p2[1, 0] = np.nan
     with pytest.raises(InputError, match="NaN"):
         grasp_quality(p2, n, mu=0.5)
+
+
+def test_cheap_epsilon_bounds_are_upper_bounds():
+    from orchestrator.grasp_quality import epsilon_bound_for_surface, epsilon_upper_bound
+
+    rng = np.random.default_rng(5)
+    v = rng.normal(size=(400, 3))
+    n_out = v / np.linalg.norm(v, axis=1, keepdims=True)
+    p = 0.04 * n_out * np.array([1.0, 0.8, 0.6])          # an ellipsoid-ish cloud, radial normals
+    n_out = n_out + rng.normal(size=n_out.shape) * 0.1
+    n_out /= np.linalg.norm(n_out, axis=1, keepdims=True)
+    L = float(np.max(np.linalg.norm(p, axis=1)))
+    tri = np.array([rng.choice(400, 3, replace=False) for _ in range(150)])
+    eps = np.array([grasp_quality(p[t], -n_out[t], mu=0.5, center=np.zeros(3), torque_length=L).epsilon
+                    for t in tri])
+    ub = epsilon_upper_bound(p[tri], -n_out[tri], mu=0.5, center=np.zeros(3), torque_length=L)
+    glob = epsilon_bound_for_surface(p, -n_out, mu=0.5, center=np.zeros(3), torque_length=L)
+    assert np.all(ub >= eps - 1e-12)
+    assert glob >= eps.max() - 1e-12
+    assert glob < math.sqrt(1 + 0.25)                      # tighter than the any-grasp bound
+    assert eps.max() > 0                                   # the check is not vacuous
