@@ -325,3 +325,16 @@ def test_cli_synth_reports_bad_input_in_one_line(capsys):
     assert main(["synth", "--q1-max", "3"]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "q1_max" in err[0]
+
+
+def test_cli_synth_on_table_keeps_contacts_above_it(tmp_path):
+    from orchestrator.cli import main
+    import json
+
+    rc = main(["synth", "--shape", "cube", "--points-from", "surface", "--nodes", "400", "--on-table",
+               "--table-margin", "5", "--runners-up", "0", "--no-plot", "--out", str(tmp_path)])
+    assert rc == 0
+    doc = json.loads((tmp_path / "synth.json").read_text())
+    z_min = min(p[2] for p in doc["object_points_mm"])
+    assert all(p[2] > z_min + 5 for p in doc["points_mm"])
+    assert doc["constraints"]["table_z_mm"] == pytest.approx(z_min)

@@ -47,10 +47,15 @@ def add_arguments(parser) -> None:
     parser.add_argument("--cone-edges", type=int, default=8, help="friction-pyramid edges (default 8)")
     parser.add_argument("--table-z", type=float, metavar="MM", help="table plane height in the object frame, mm: "
                         "contacts need z > table + margin (default: no table)")
+    parser.add_argument("--on-table", action="store_true",
+                        help="the object rests on a table at its lowest point: same as --table-z <min z>")
     parser.add_argument("--table-margin", type=float, default=0.0, metavar="MM", help="clearance above the table, mm")
     parser.add_argument("--max-side", type=float, metavar="MM", help="longest allowed triangle side, mm")
     parser.add_argument("--max-normal-dev", type=float, metavar="DEG",
                         help="largest angle between a contact normal and the triangle plane, deg")
+    parser.add_argument("--hand-reach", action="store_true",
+                        help="keep only triangles the Barrett hand can reach (kinematics.reach_predicate; "
+                             "tens of ms per candidate examined)")
     parser.add_argument("--runners-up", type=int, default=5, help="alternatives listed (default 5)")
     parser.add_argument("--brute-force", action="store_true", help="enumerate all C(N,3) triangles (N <= ~300)")
     parser.add_argument("--out", metavar="DIR", help="write synth.json and synth.png here")
@@ -187,8 +192,16 @@ def run(args) -> int:
         raise InputError(f"must be in [0, 2] (0 equilateral, 2 degenerate), got {args.q1_max}", field="q1_max")
     obj = _object_points(args)
     mm = 1e-3
+    if args.on_table and args.table_z is not None:
+        raise InputError("give --on-table or --table-z, not both", field="--on-table")
+    table_z = float(obj.points[:, 2].min()) / mm if args.on_table else args.table_z
+    reach = None
+    if args.hand_reach:
+        from ..kinematics import reach_predicate
+
+        reach = reach_predicate(obj.points, obj.normals, object_points=obj.points)
     cons = SynthesisConstraints(
-        z_table=None if args.table_z is None else args.table_z * mm,
+        z_table=None if table_z is None else table_z * mm, reach=reach,
         table_margin=args.table_margin * mm,
         max_side=None if args.max_side is None else args.max_side * mm,
         max_normal_deviation=None if args.max_normal_dev is None else math.radians(args.max_normal_dev))
@@ -241,8 +254,9 @@ def run(args) -> int:
                        "com_mm": (obj.com * 1e3).tolist()},
             "criterion": res.criterion, "score_unit": "mm" if res.criterion == "paper" else "dimensionless",
             "q1_max": res.q1_max,
-            "constraints": {"table_z_mm": args.table_z, "table_margin_mm": args.table_margin,
-                            "max_side_mm": args.max_side, "max_normal_dev_deg": args.max_normal_dev},
+            "constraints": {"table_z_mm": table_z, "table_margin_mm": args.table_margin,
+                            "max_side_mm": args.max_side, "max_normal_dev_deg": args.max_normal_dev,
+                            "hand_reach": bool(args.hand_reach)},
             "weights": {"w_q1": args.w_q1, "w_q2": args.w_q2, "w_eps": args.w_eps} if res.criterion == "weighted" else None,
             "indices": idx,
             "points_mm": (res.points * 1e3).tolist(),
