@@ -20,7 +20,7 @@ COMMANDS: dict[str, tuple[str, str]] = {
 
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog="softgrasp", description=__doc__.splitlines()[0])
+    parser = argparse.ArgumentParser(prog="softgrasp", description="softgrasp: grasp planning for 3D deformable objects with a Barrett hand on a 6-DOF arm (Modelica/FMI 3.0 co-simulation).")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     for name, (_module, help_text) in COMMANDS.items():
         sub.add_parser(name, help=help_text, add_help=False)

@@ -142,8 +142,8 @@ class CoSimulation:
     """
 
     def __init__(self, model: FMUModel, parameters: Mapping[str, object] | None = None, *,
-                 outputs: list[str] | None = None, start_time: float = 0.0, tolerance: float | None = None,
-                 source: str | None = None):
+                 outputs: list[str] | None = None, inputs: Mapping[str, float] | None = None,
+                 start_time: float = 0.0, tolerance: float | None = None, source: str | None = None):
         from fmpy import extract
         from fmpy.fmi3 import FMU3Slave
 
@@ -159,6 +159,11 @@ class CoSimulation:
         self._rows: list[list[float]] = []
         self._tmp = tempfile.mkdtemp(prefix="softgrasp-fmu-")
         self._inputs = {n: (model.variables[n].start or 0.0) for n in self.input_names}
+        for name, value in (inputs or {}).items():
+            if name not in self._inputs:
+                model.variable(name)  # raises with the nearest names
+                raise FMUError(f"{model.path.name}: {name!r} is not an input")
+            self._inputs[name] = float(value)
         try:
             unzipdir = extract(str(model.path), unzipdir=self._tmp)
             self._fmu = FMU3Slave(guid=md.guid, unzipDirectory=unzipdir,
@@ -258,7 +263,7 @@ def simulate_cs(model: FMUModel, parameters: Mapping[str, object], inputs: Calla
 def simulate_me(model: FMUModel, parameters: Mapping[str, object], inputs: Callable[[float], Mapping[str, float]] | None,
                 t_end: float, dt: float, *, outputs: list[str] | None = None, relative_tolerance: float = 1e-8,
                 source: str | None = None) -> pd.DataFrame:
-    """Model Exchange with fmpy's CVode, inputs sampled at the output interval (linearly interpolated)."""
+    """Model Exchange with fmpy's CVode; inputs ``inputs(t)`` held over each interval ``dt`` as in CS."""
     from fmpy import simulate_fmu
 
     params = model.check_parameters(parameters, source=source)
@@ -267,9 +272,17 @@ def simulate_me(model: FMUModel, parameters: Mapping[str, object], inputs: Calla
     times = np.arange(0.0, t_end + dt / 2, dt)
     input_names = model.names("input")
     if inputs is not None and input_names:
-        samples = [inputs(t) for t in times]
-        signal = np.array([(t, *[s.get(n, 0.0) for n in input_names]) for t, s in zip(times, samples)],
-                          dtype=[("time", float)] + [(n, float) for n in input_names])
+        # The same zero-order hold as the co-simulation loop: u(t) = inputs(t_i) on [t_i, t_i+1),
+        # written as a staircase (fmpy treats repeated time points as steps).
+        rows = []
+        for i, t in enumerate(times):
+            u = inputs(t)
+            values = [float(u.get(n, 0.0)) for n in input_names]
+            if i > 0:
+                rows.append((t, *previous))
+            rows.append((t, *values))
+            previous = values
+        signal = np.array(rows, dtype=[("time", float)] + [(n, float) for n in input_names])
     try:
         result = simulate_fmu(str(model.path), fmi_type="ModelExchange", solver="CVode", start_time=0.0,
                               stop_time=t_end, output_interval=dt, relative_tolerance=relative_tolerance,

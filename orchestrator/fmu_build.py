@@ -188,12 +188,21 @@ def build_fmu(modelica: str, model: str, out: Path, *, opt: str = DEFAULT_OPT, g
         ident = re.search(r'modelIdentifier="([^"]+)"', md.read_text()).group(1)
         sources = sorted((gen / "sources").glob("*.c"))
         c_lines = _count_lines(sorted((gen / "sources").glob("*.[ch]")))
+        # rumoca's helper script at the FMU root is not part of the standard layout; sources/ keeps
+        # its CMakeLists.txt and our buildDescription.xml (which also names the math library).
+        (gen / "build.sh").unlink(missing_ok=True)
         (gen / "sources" / "buildDescription.xml").write_text(_build_description(ident, [s.name for s in sources]))
         bindir = gen / "binaries" / PLATFORM
         bindir.mkdir(parents=True, exist_ok=True)
         t0 = time.perf_counter()
         _compile(sources, ident, bindir / f"{ident}.so", opt, gen)
         t_compile = time.perf_counter() - t0
+        # FMI 3.0 'extra/' folder, reverse-domain named: how this FMU was built (no machine paths)
+        extra = gen / "extra" / "org.softgrasp"
+        extra.mkdir(parents=True, exist_ok=True)
+        (extra / "build.json").write_text(json.dumps({
+            "model": model, "generator_version": generator_version, "rumoca": rumoca_version(),
+            "gcc": gcc_version(), "flags": opt, "platform": PLATFORM}, indent=2, sort_keys=True) + "\n")
         _check_no_machine_paths(gen, tmp)
         out.parent.mkdir(parents=True, exist_ok=True)
         write_deterministic_zip(gen, out)

@@ -74,7 +74,7 @@ class ContactParameters:
     n: float = 1.5         # exponent of the normal law
     gamma: float = 10.0    # N s / m^2, eq. 8
     mu: float = 0.5
-    kt: float = 2000.0     # N/m
+    kt: float = 1.0e4      # N/m
     ct: float = 1.0        # N s/m
 
     def check(self, source: str | None = None) -> None:

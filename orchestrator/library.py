@@ -7,6 +7,8 @@ be checked for staleness: :func:`stale_files` and :func:`stale_fmus`.
 
 from __future__ import annotations
 
+import dataclasses
+import json
 import tempfile
 import zipfile
 from pathlib import Path
@@ -16,6 +18,11 @@ from .fmu_build import DEFAULT_OPT, LIBRARY_DIR, REPO_ROOT, BuildReport, build_f
 
 FMU_DIR = REPO_ROOT / "fmus"
 LIBRARY_MODELS = ("SingleContact", "CompressionTestCube", "CompressionTestCylinder")
+
+
+def class_lines(name: str, library_dir: Path = LIBRARY_DIR) -> int:
+    """Lines of the Modelica file of library class ``name``."""
+    return (library_dir / f"{name}.mo").read_text().count("\n")
 
 
 def generated_members() -> dict[str, str]:
@@ -50,16 +57,30 @@ def build_library(out_dir: Path = FMU_DIR, models=LIBRARY_MODELS, *, opt: str = 
     for name in models:
         if progress:
             progress(name)
-        reports.append(build_fmu(text, f"SoftGrasp.{name}", Path(out_dir) / f"{name}.fmu", opt=opt,
-                                 generator_version=modelgen.GENERATOR_VERSION, cache_dir=cache_dir))
+        report = build_fmu(text, f"SoftGrasp.{name}", Path(out_dir) / f"{name}.fmu", opt=opt,
+                           generator_version=modelgen.GENERATOR_VERSION, cache_dir=cache_dir)
+        reports.append(dataclasses.replace(report, modelica_lines=class_lines(name)))
     return reports
 
 
 def compare_fmus(a: Path, b: Path) -> list[str]:
-    """Entries that differ between two FMUs (empty when identical entry by entry)."""
+    """Entries that differ between two FMUs (empty when identical entry by entry).
+
+    Binaries are compared only when both were built by the same gcc (recorded in
+    ``extra/org.softgrasp/build.json``): another compiler gives other bytes from the same sources.
+    """
     with zipfile.ZipFile(a) as za, zipfile.ZipFile(b) as zb:
         names = sorted(set(za.namelist()) | set(zb.namelist()))
-        return [n for n in names if n not in za.namelist() or n not in zb.namelist() or za.read(n) != zb.read(n)]
+        info = "extra/org.softgrasp/build.json"
+        same_gcc = (info in za.namelist() and info in zb.namelist()
+                    and json.loads(za.read(info))["gcc"] == json.loads(zb.read(info))["gcc"])
+        diff = []
+        for n in names:
+            if (n.startswith("binaries/") or n == info) and not same_gcc:
+                continue
+            if n not in za.namelist() or n not in zb.namelist() or za.read(n) != zb.read(n):
+                diff.append(n)
+        return diff
 
 
 def stale_fmus(models=LIBRARY_MODELS, *, opt: str = DEFAULT_OPT) -> dict[str, list[str]]:

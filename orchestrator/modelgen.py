@@ -32,6 +32,13 @@ def lit(x: float) -> str:
     return text if ("." in text or "e" in text) else text + ".0"
 
 
+def num(x: float) -> str:
+    """A literal usable as a factor: negative values in parentheses (Modelica allows a unary minus
+    only at the start of an expression, so `a + -0.5*b` is a syntax error)."""
+    text = lit(x)
+    return f"({text})" if text.startswith("-") else text
+
+
 def _sum(terms: list[str]) -> str:
     if not terms:
         return "0"
@@ -71,7 +78,12 @@ def compression_specimen(shape: str, cells: int = 3, width: float = 0.04, height
     unit = Network.from_tets(nodes, tets)
     scaled = Network.from_tets(nodes * np.array([width, width, height]), tets)
     name = "CompressionTest" + shape.capitalize()
-    return Specimen(name, shape, (cells, cells, cells), unit, calibrate_alpha(scaled))
+    alpha = calibrate_alpha(scaled)
+    if shape == "cylinder":
+        # the mapped lattice is a polygonal prism a few % smaller than the cylinder: calibrate so the
+        # platen force is that of a true cylinder of the given diameter with modulus E
+        alpha *= (np.pi / 4) / unit.node_volume.sum()
+    return Specimen(name, shape, (cells, cells, cells), unit, alpha)
 
 
 def compression_test_model(spec: Specimen, width: float = 0.04, height: float = 0.04) -> str:
@@ -102,23 +114,21 @@ def compression_test_model(spec: Specimen, width: float = 0.04, height: float = 
         "  parameter Real g(unit = \"m/s2\") = 9.81 \"Gravity\";",
         "  parameter Real fCrit(unit = \"Hz\", min = 0) = 100 \"Cut-off of the filter smoothing the platen motion\";",
         "  input Real dRef(unit = \"m\", start = 0) \"Prescribed platen displacement, positive compresses\";",
-        "  output Real displacement(unit = \"m\", start = 0, fixed = true) \"Platen displacement\";",
-        "  output Real velocity(unit = \"m/s\", start = 0, fixed = true) \"Platen velocity\";",
+        "  Real platen(unit = \"m\", start = 0, fixed = true) \"Platen displacement (state)\";",
+        "  Real platenRate(unit = \"m/s\", start = 0, fixed = true) \"Platen velocity (state)\";",
+        "  output Real displacement(unit = \"m\") \"Platen displacement\";",
+        "  output Real velocity(unit = \"m/s\") \"Platen velocity\";",
         "  output Real force(unit = \"N\") \"Platen force, positive in compression\";",
         "  output Real strain(unit = \"1\") \"Nominal strain displacement/h\";",
         "  output Real stress(unit = \"Pa\") \"Nominal stress force/area\";",
         "  output Real lateralStrain(unit = \"1\") \"Best-fit uniform lateral strain of the specimen\";",
-        f"  final parameter Real area(unit = \"m2\") = {area};",
-        "  final parameter Real vs(unit = \"m3\") = w*w*h \"Volume scale of the unit lattice\";",
+        # Derived quantities are variables, not parameters: rumoca 0.9.20 evaluates a parameter bound
+        # to other parameters once, at their defaults, so setting w, h, E or rho would not reach it.
+        f"  Real area(unit = \"m2\") = {area} \"Cross-section\";",
+        "  Real vs(unit = \"m3\") = w*w*h \"Volume scale of the unit lattice\";",
+        "  Real ms(unit = \"kg\") = rho*vs \"Mass scale of the unit lattice\";",
     ]
     decl, eqs = [], []
-    for i in range(N):
-        decl.append(f"  final parameter Real X{i}[3](each unit = \"m\") = {{{lit(X[i,0])}*w, {lit(X[i,1])}*w, {lit(X[i,2])}*h}};")
-    for i in range(N):
-        decl.append(f"  final parameter Real m{i}(unit = \"kg\") = rho*{lit(net.node_volume[i])}*vs;")
-    for e, (i, j) in enumerate(net.edges):
-        decl.append(f"  final parameter Real L0_{e}(unit = \"m\") = sqrt((X{j}[1] - X{i}[1])^2 + (X{j}[2] - X{i}[2])^2 + (X{j}[3] - X{i}[3])^2);")
-        decl.append(f"  final parameter Real k{e}(unit = \"N/m\") = Functions.springStiffness(E, {lit(net.edge_volume[e])}*vs, L0_{e}, alpha);")
     moving = {}
     for i in range(N):
         for a, ax in enumerate(AXES):
@@ -131,24 +141,36 @@ def compression_test_model(spec: Specimen, width: float = 0.04, height: float = 
                 decl.append(f"  Real u{ax}{i}(unit = \"m\", start = 0, fixed = true);")
                 decl.append(f"  Real v{ax}{i}(unit = \"m/s\", start = 0, fixed = true);")
     for e in range(E):
+        decl.append(f"  Real L0_{e}(unit = \"m\") \"Rest length of spring {e}\";")
+        decl.append(f"  Real k{e}(unit = \"N/m\") \"Stiffness of spring {e}\";")
+        decl.append(f"  Real L{e}(unit = \"m\") \"Length of spring {e}\";")
         decl.append(f"  Real t{e}(unit = \"N/m\") \"Tension per length of spring {e}\";")
     decl.append("  Real fTop(unit = \"N\") \"Sum of spring forces on the top nodes along z\";")
+
+    def rest(i: int, a: int) -> str:
+        return f"{num(X[i, a])}*{'h' if a == 2 else 'w'}"
 
     def pos(i: int, a: int) -> str:
         kind = moving[(i, a)]
         if kind is None:
-            return f"X{i}[{a+1}]"
+            return rest(i, a)
         if kind == "top":
-            return f"(X{i}[{a+1}] - displacement)"
-        return f"(X{i}[{a+1}] + u{AXES[a]}{i})"
+            return f"({rest(i, a)} - platen)"
+        return f"({rest(i, a)} + u{AXES[a]}{i})"
 
-    eqs.append("  der(displacement) = velocity;")
-    eqs.append("  der(velocity) = (2*3.14159265358979323846*fCrit)^2*(dRef - displacement) - 2*(2*3.14159265358979323846*fCrit)*velocity;")
+    eqs.append("  der(platen) = platenRate;")
+    eqs.append("  der(platenRate) = (2*3.14159265358979323846*fCrit)^2*(dRef - platen) - 2*(2*3.14159265358979323846*fCrit)*platenRate;")
+    eqs.append("  displacement = platen;")
+    eqs.append("  velocity = platenRate;")
     node_terms: dict[tuple[int, int], list[str]] = {(i, a): [] for i in range(N) for a in range(3)}
     for e, (i, j) in enumerate(net.edges):
+        d0 = X[j] - X[i]
+        eqs.append(f"  L0_{e} = sqrt(({num(d0[0])}*w)^2 + ({num(d0[1])}*w)^2 + ({num(d0[2])}*h)^2);")
+        # the body of Functions.springStiffness (a function call here would be evaluated once only)
+        eqs.append(f"  k{e} = alpha*E*{lit(net.edge_volume[e])}*vs/L0_{e}^2;")
         dx = [f"({pos(j, a)} - {pos(i, a)})" for a in range(3)]
-        length = "sqrt(" + " + ".join(f"{d}^2" for d in dx) + ")"
-        eqs.append(f"  t{e} = Functions.edgeSpringForce({length}, L0_{e}, k{e}, beta)/{length};")
+        eqs.append(f"  L{e} = sqrt(" + " + ".join(f"{d}^2" for d in dx) + ");")
+        eqs.append(f"  t{e} = Functions.edgeSpringForce(L{e}, L0_{e}, k{e}, beta)/L{e};")
         for a in range(3):
             node_terms[(i, a)].append(f"t{e}*{dx[a]}")
             node_terms[(j, a)].append(f"-t{e}*{dx[a]}")
@@ -156,17 +178,298 @@ def compression_test_model(spec: Specimen, width: float = 0.04, height: float = 
         for a, ax in enumerate(AXES):
             if moving[(i, a)] != "free":
                 continue
-            grav = f" - m{i}*g" if ax == "z" else ""
+            grav = " - g" if ax == "z" else ""
             eqs.append(f"  der(u{ax}{i}) = v{ax}{i};")
-            eqs.append(f"  m{i}*der(v{ax}{i}) = {_sum(node_terms[(i, a)])} - d*m{i}*v{ax}{i}{grav};")
+            eqs.append(f"  der(v{ax}{i}) = ({_sum(node_terms[(i, a)])})/(ms*{lit(net.node_volume[i])}) - d*v{ax}{i}{grav};")
     eqs.append(f"  fTop = {_sum([t for i in sorted(top) for t in node_terms[(i, 2)]])};")
     eqs.append("  force = fTop;")
     eqs.append("  strain = displacement/h;")
     eqs.append("  stress = force/area;")
     # lateral strain: least-squares uniform expansion of x, y about the axis, over all nodes with free x, y
-    num = [f"{lit(X[i,0])}*ux{i} + {lit(X[i,1])}*uy{i}" for i in range(N) if np.hypot(X[i, 0], X[i, 1]) > 1e-12]
+    terms = [f"{num(X[i, 0])}*ux{i} + {num(X[i, 1])}*uy{i}" for i in range(N) if np.hypot(X[i, 0], X[i, 1]) > 1e-12]
     den = sum(X[i, 0] ** 2 + X[i, 1] ** 2 for i in range(N))
-    eqs.append(f"  lateralStrain = ({' + '.join(num)})/({lit(den)}*w);")
+    eqs.append(f"  lateralStrain = ({' + '.join(terms)})/({lit(den)}*w);")
     out = L + decl + ["equation"] + eqs
     out += ["  annotation(experiment(StartTime = 0, StopTime = 0.2, Interval = 0.001));", f"end {spec.model_name};", ""]
+    return "\n".join(out)
+
+
+# ----------------------------------------------------------------------------- grasp body
+
+@dataclass(frozen=True)
+class GraspBodySpec:
+    """What a grasp-body model is generated from (SI units).
+
+    ``contact_facets[f]`` lists the surface facets (rows of ``surface_faces``) that fingertip f may
+    touch: the facets near its closing path (see :func:`orchestrator.closing.contact_candidates`).
+    Restricting the candidates keeps the generated code lean (rumoca's cost grows quickly with the
+    equation count); the closing checks that no contact reaches the border of its candidate set.
+    ``table_nodes`` are the nodes that may touch the table (near the bottom at rest).
+    """
+
+    model_name: str
+    nodes: np.ndarray            # (N, 3) rest positions, object frame with the table at z = z_table
+    tets: np.ndarray             # (M, 4)
+    surface_faces: np.ndarray    # (F, 3) outward
+    contact_facets: tuple[tuple[int, ...], ...]  # per finger
+    table_nodes: tuple[int, ...]
+    alpha: float                 # network calibration (massspring.calibrate_alpha)
+    finger_starts: tuple[tuple[float, float, float], ...] = ((0.0, 0.0, 0.0),) * 3  # default initial centres
+    z_table: float = 0.0
+
+
+def grasp_body_model(spec: GraspBodySpec) -> str:
+    """Modelica text of a tetrahedral mass-spring body held by three hemispherical fingertips on a table.
+
+    Physics (SI): node masses lumped from density and tetrahedron volumes, inertia scaled by
+    ``massScale`` for quasi-static relaxation while gravity acts on the true mass; nonlinear edge
+    springs (``Functions.edgeSpringForce``) with Kelvin-Voigt edge dampers of damping ratio
+    ``zetaEdge`` (relative motion only, so a falling body is not slowed); a rigid table at height
+    ``zTable`` (input) with penalty contact and regularised Coulomb friction on the bottom nodes;
+    three rigid hemispherical fingertips whose centres follow the inputs ``c{f}Ref`` through a
+    critically damped filter. Each fingertip contacts the surface facets of its candidate set: per
+    facet the penetration of the sphere through the facet plane and the barycentric position of the
+    centre's projection; the facet-averaged penetration and normal (weights: inside the facet and
+    penetrating) feed the contact law of eq. 4 once per finger (a point contact, as in the paper),
+    with stick/slip friction (eqs. 9-10) in rate form on a tangential deformation state ``w{f}``.
+    The finger's force is spread on the facet nodes by the same weights times the barycentric
+    coordinates.
+    """
+    net = Network.from_tets(spec.nodes, spec.tets)
+    X = net.nodes
+    N, E = len(X), len(net.edges)
+    faces = np.asarray(spec.surface_faces)
+    vol = net.node_volume
+    L0 = net.rest_lengths
+    out = _header(spec.model_name, f"Mass-spring body ({N} nodes, {E} springs) grasped by three hemispherical fingertips on a table")
+    P = out.append
+    P("  // material of the object and numerics of the body")
+    P("  parameter Real E(unit = \"Pa\", min = 0) = 4.928e6 \"Young's modulus of the object\";")
+    P("  parameter Real nu(unit = \"1\", min = -1, max = 0.5) = 0.39 \"Poisson's ratio of the object (contact law, eq. 7)\";")
+    P("  parameter Real beta(unit = \"1\", min = 0) = 1.0 \"Cubic hardening of the edge springs\";")
+    P(f"  parameter Real alpha(unit = \"1\", min = 0) = {lit(spec.alpha)} \"Network calibration of this mesh (massspring.calibrate_alpha)\";")
+    P("  parameter Real rho(unit = \"kg/m3\", min = 0) = 50 \"Density of the object\";")
+    P("  parameter Real zetaEdge(unit = \"1\", min = 0) = 0.5 \"Damping ratio of the edge dampers\";")
+    P("  parameter Real massScale(unit = \"1\", min = 1) = 1000 \"Inertia scaling for quasi-static relaxation (gravity keeps the true mass)\";")
+    P("  parameter Real g(unit = \"m/s2\") = 9.81 \"Gravity, along -z\";")
+    P("  // fingertips and contact law")
+    P("  parameter Real E1(unit = \"Pa\", min = 0) = 210e9 \"Young's modulus of the fingertips\";")
+    P("  parameter Real nu1(unit = \"1\", min = -1, max = 0.5) = 0.3 \"Poisson's ratio of the fingertips\";")
+    P("  parameter Real R(unit = \"m\", min = 0) = 0.01 \"Fingertip hemisphere radius\";")
+    P("  parameter Real n(unit = \"1\", min = 1) = 1.5 \"Exponent of the normal law\";")
+    P("  parameter Real gamma(unit = \"N.s/m2\", min = 0) = 10 \"Damping constant of eq. 8\";")
+    P("  parameter Real mu(unit = \"1\", min = 0) = 0.5 \"Fingertip-object friction coefficient\";")
+    P("  parameter Real kt(unit = \"N/m\", min = 0) = 1e4 \"Tangential stick stiffness (eq. 10)\";")
+    P("  parameter Real ct(unit = \"N.s/m\", min = 0) = 1 \"Tangential stick damping (eq. 10)\";")
+    P("  parameter Real tauRelax(unit = \"s\", min = 0) = 1e-3 \"Return of a slipping contact onto the slip limit\";")
+    P("  parameter Real tauReset(unit = \"s\", min = 0) = 1e-3 \"Reset of the tangential deformation out of contact\";")
+    P("  parameter Real deltaRamp(unit = \"m\", min = 0) = 1e-4 \"Penetration over which a facet's weight rises from 0 to 1\";")
+    P("  parameter Real baryMargin(unit = \"1\", min = 0) = 0.1 \"Barycentric margin over which a facet's weight fades at its border\";")
+    P("  parameter Real fCrit(unit = \"Hz\", min = 0) = 20 \"Cut-off of the filter smoothing the fingertip motion\";")
+    P("  // table")
+    P("  parameter Real kTable(unit = \"N/m\", min = 0) = 2e4 \"Table penalty stiffness per node\";")
+    P("  parameter Real cTable(unit = \"N.s/m\", min = 0) = 5 \"Table damping per node\";")
+    P("  parameter Real muTable(unit = \"1\", min = 0) = 0.5 \"Table friction coefficient\";")
+    P("  parameter Real vTable(unit = \"m/s\", min = 0) = 1e-3 \"Regularisation velocity of table friction\";")
+    P("  final parameter Real Psi(unit = \"Pa\") = Functions.effectiveModulus(E1, nu1, E, nu);")
+    P("  final parameter Real K = Functions.contactStiffness(Psi, R) \"N/m^n\";")
+    P("  final parameter Real C(unit = \"N.s/m\") = Functions.contactDamping(R, gamma);")
+    P("  final parameter Real omega(unit = \"rad/s\") = 2*3.14159265358979323846*fCrit;")
+    mass_total = float(vol.sum())
+    P(f"  final parameter Real mass(unit = \"kg\") = rho*{lit(mass_total)} \"True mass of the object\";")
+    for i in range(N):
+        P(f"  final parameter Real m{i}(unit = \"kg\") = rho*{lit(vol[i])};")
+    for e in range(E):
+        i, j = net.edges[e]
+        P(f"  final parameter Real k{e}(unit = \"N/m\") = alpha*E*{lit(net.edge_volume[e])}/{lit(L0[e])}^2 \"Functions.springStiffness, inlined\";")
+        P(f"  final parameter Real c{e}(unit = \"N.s/m\") = 2*zetaEdge*sqrt(k{e}*massScale*(m{i} + m{j})/4);")
+    P(f"  input Real zTable(unit = \"m\", start = {lit(spec.z_table)}) \"Table height (lower it to take the table away)\";")
+    for f in range(3):
+        for ax in AXES:
+            P(f"  input Real c{f}{ax}Ref(unit = \"m\", start = 0) \"Commanded centre of fingertip {f + 1}, {ax}\";")
+    for f in range(3):
+        for ax in AXES:
+            P(f"  parameter Real c{f}{ax}0(unit = \"m\") = {lit(spec.finger_starts[f][AXES.index(ax)])} \"Initial centre of fingertip {f + 1}, {ax}\";")
+            P(f"  Real dc{f}{ax}(unit = \"m\", start = 0, fixed = true) \"Displacement of fingertip {f + 1} from its initial centre\";")
+            P(f"  output Real c{f}{ax}(unit = \"m\") \"Centre of fingertip {f + 1}\";")
+            P(f"  Real cv{f}{ax}(unit = \"m/s\", start = 0, fixed = true);")
+            P(f"  Real w{f}{ax}(unit = \"m\", start = 0, fixed = true) \"Tangential deformation of contact {f + 1}\";")
+    for i in range(N):
+        for ax in AXES:
+            P(f"  Real u{ax}{i}(unit = \"m\", start = 0, fixed = true);")
+            P(f"  Real v{ax}{i}(unit = \"m/s\", start = 0, fixed = true);")
+    for e in range(E):
+        P(f"  Real L{e}(unit = \"m\");")
+        P(f"  Real t{e}(unit = \"N/m\");")
+
+    def p(i: int, a: int) -> str:
+        return f"({lit(X[i, a])} + u{AXES[a]}{i})"
+
+    def v(i: int, a: int) -> str:
+        return f"v{AXES[a]}{i}"
+
+    eq: list[str] = []
+    ext: dict[tuple[int, int], list[str]] = {}  # external force terms per node and axis
+
+    def add_ext(i, a, term):
+        ext.setdefault((i, a), []).append(term)
+
+    # fingertips: filtered prescribed motion
+    for f in range(3):
+        for ax in AXES:
+            eq.append(f"  c{f}{ax} = c{f}{ax}0 + dc{f}{ax};")
+            eq.append(f"  der(dc{f}{ax}) = cv{f}{ax};")
+            eq.append(f"  der(cv{f}{ax}) = omega^2*(c{f}{ax}Ref - c{f}{ax}) - 2*omega*cv{f}{ax};")
+    # contact per finger
+    for f, facets in enumerate(spec.contact_facets):
+        wsum, dsum, nsum, vsum = [], [], {a: [] for a in range(3)}, {a: [] for a in range(3)}
+        for t in facets:
+            a_, b_, c_ = (int(x) for x in faces[t])
+            q = f"f{f}t{t}"
+            P(f"  Real {q}n[3] \"unit normal of facet {t}\";")
+            P(f"  Real {q}d(unit = \"m\") \"distance of fingertip {f + 1} centre above facet {t}\";")
+            P(f"  Real {q}l[3] \"barycentric coordinates of the centre's projection\";")
+            P(f"  Real {q}w \"contact weight\";")
+            e1 = [f"({p(b_, k)} - {p(a_, k)})" for k in range(3)]
+            e2 = [f"({p(c_, k)} - {p(a_, k)})" for k in range(3)]
+            r = [f"(c{f}{AXES[k]} - {p(a_, k)})" for k in range(3)]
+            cross = [f"({e1[1]}*{e2[2]} - {e1[2]}*{e2[1]})", f"({e1[2]}*{e2[0]} - {e1[0]}*{e2[2]})", f"({e1[0]}*{e2[1]} - {e1[1]}*{e2[0]})"]
+            norm = "sqrt(" + " + ".join(f"{c}^2" for c in cross) + ")"
+            for k in range(3):
+                eq.append(f"  {q}n[{k + 1}] = {cross[k]}/{norm};")
+            eq.append(f"  {q}d = " + " + ".join(f"{q}n[{k + 1}]*{r[k]}" for k in range(3)) + ";")
+            d00 = " + ".join(f"{e1[k]}^2" for k in range(3))
+            d11 = " + ".join(f"{e2[k]}^2" for k in range(3))
+            d01 = " + ".join(f"{e1[k]}*{e2[k]}" for k in range(3))
+            d20 = " + ".join(f"{r[k]}*{e1[k]}" for k in range(3))
+            d21 = " + ".join(f"{r[k]}*{e2[k]}" for k in range(3))
+            den = f"(({d00})*({d11}) - ({d01})^2)"
+            eq.append(f"  {q}l[2] = (({d11})*({d20}) - ({d01})*({d21}))/{den};")
+            eq.append(f"  {q}l[3] = (({d00})*({d21}) - ({d01})*({d20}))/{den};")
+            eq.append(f"  {q}l[1] = 1 - {q}l[2] - {q}l[3];")
+            inside = f"min(1, max(0, 0.5 + min({q}l[1], min({q}l[2], {q}l[3]))/(2*baryMargin)))"
+            eq.append(f"  {q}w = noEvent({inside}*min(1, max(0, (R - {q}d)/deltaRamp)));")
+            wsum.append(f"{q}w")
+            dsum.append(f"{q}w*(R - {q}d)")
+            for k in range(3):
+                nsum[k].append(f"{q}w*{q}n[{k + 1}]")
+                lam = [f"min(1, max(0, {q}l[{m + 1}]))" for m in range(3)]
+                vsum[k].append(f"{q}w*(" + " + ".join(f"{lam[m]}*{v(node, k)}" for m, node in enumerate((a_, b_, c_))) + f")/({' + '.join(lam)})")
+        g = f"F{f}"
+        P(f"  Real {g}W \"sum of facet weights of contact {f + 1}\";")
+        P(f"  output Real {g}n[3] \"contact normal {f + 1} (outward from the object)\";")
+        P(f"  output Real delta{f}(unit = \"m\") \"penetration of fingertip {f + 1}\";")
+        P(f"  Real {g}vs[3](each unit = \"m/s\") \"surface velocity under fingertip {f + 1}\";")
+        P(f"  Real {g}vt[3](each unit = \"m/s\") \"tangential sliding velocity of fingertip {f + 1}\";")
+        P(f"  output Real deltaDot{f}(unit = \"m/s\");")
+        P(f"  output Real fn{f}(unit = \"N\") \"normal force of finger {f + 1}\";")
+        P(f"  output Real ftTrial{f}(unit = \"N\") \"magnitude of the stick force of finger {f + 1}\";")
+        P(f"  output Real ft{f}(unit = \"N\") \"magnitude of the tangential force of finger {f + 1}\";")
+        P(f"  output Real slipping{f}(unit = \"1\") \"1 while contact {f + 1} slips\";")
+        P(f"  output Real nContact{f}(unit = \"1\") \"number of facets in contact with fingertip {f + 1}\";")
+        P(f"  output Real f{f}[3](each unit = \"N\") \"force of finger {f + 1} on the object\";")
+        P(f"  output Real slipRate{f}(unit = \"m/s\") \"slip rate of contact {f + 1}\";")
+        eq.append(f"  {g}W = {' + '.join(wsum) if wsum else '0'};")
+        on = f"{g}W > 1e-12"
+        nraw = [f"({' + '.join(nsum[k]) if nsum[k] else '0'})" for k in range(3)]
+        nnorm = "max(1e-12, sqrt(" + " + ".join(f"{x}^2" for x in nraw) + "))"
+        for k in range(3):
+            eq.append(f"  {g}n[{k + 1}] = noEvent(if {on} then {nraw[k]}/{nnorm} else 0);")
+            eq.append(f"  {g}vs[{k + 1}] = noEvent(if {on} then ({' + '.join(vsum[k]) if vsum[k] else '0'})/{g}W else 0);")
+        eq.append(f"  delta{f} = noEvent(if {on} then ({' + '.join(dsum) if dsum else '0'})/{g}W else 0);")
+        rel = [f"(cv{f}{AXES[k]} - {g}vs[{k + 1}])" for k in range(3)]
+        vn = " + ".join(f"{g}n[{k + 1}]*{rel[k]}" for k in range(3))
+        eq.append(f"  deltaDot{f} = -({vn});")
+        for k in range(3):
+            eq.append(f"  {g}vt[{k + 1}] = {rel[k]} - ({vn})*{g}n[{k + 1}];")
+        eq.append(f"  fn{f} = Functions.normalForce(delta{f}, deltaDot{f}, K, C, n);")
+        wv = [f"w{f}{ax}" for ax in AXES]
+        wnorm = "sqrt(" + " + ".join(f"{x}^2" for x in wv) + ")"
+        wdotv = " + ".join(f"{wv[k]}*{g}vt[{k + 1}]" for k in range(3))
+        # slip rate: the part of the sliding that would stretch w beyond mu*fn/kt, plus a return term
+        eq.append(f"  slipRate{f} = noEvent(if kt*{wnorm} >= mu*fn{f} and {wnorm} > 0 then max(0, ({wdotv})/{wnorm}) + (kt*{wnorm} - mu*fn{f})/(kt*tauRelax) else 0);")
+        wn = " + ".join(f"{wv[k]}*{g}n[{k + 1}]" for k in range(3))
+        for k in range(3):
+            eq.append(f"  der({wv[k]}) = noEvent(if fn{f} > 0 then {g}vt[{k + 1}] - slipRate{f}*{wv[k]}/max({wnorm}, 1e-15) - ({wn})*{g}n[{k + 1}]/tauRelax else -{wv[k]}/tauReset);")
+        trial = [f"(-(kt*{wv[k]} + ct*der({wv[k]})))" for k in range(3)]
+        tnorm = "sqrt(" + " + ".join(f"{x}^2" for x in trial) + ")"
+        eq.append(f"  ftTrial{f} = {tnorm};")
+        eq.append(f"  ft{f} = min(ftTrial{f}, mu*fn{f});")
+        eq.append(f"  slipping{f} = noEvent(if fn{f} > 0 and kt*{wnorm} >= mu*fn{f}*(1 - 1e-6) then 1 else 0);")
+        eq.append(f"  nContact{f} = " + (" + ".join(f"noEvent(if {q}w > 0 then 1 else 0)" for q in (f'f{f}t{t}' for t in facets)) or "0") + ";")
+        scale = f"noEvent(if ftTrial{f} > mu*fn{f} then mu*fn{f}/ftTrial{f} else 1)"
+        for k in range(3):
+            # force of the finger on the object: -(normal push on the finger + friction on the finger)
+            eq.append(f"  f{f}[{k + 1}] = -(fn{f}*{g}n[{k + 1}] + {trial[k]}*{scale});")
+        for t in facets:
+            q = f"f{f}t{t}"
+            lam = [f"min(1, max(0, {q}l[{m + 1}]))" for m in range(3)]
+            lsum = " + ".join(lam)
+            for m, node in enumerate(int(x) for x in faces[t]):
+                for k in range(3):
+                    add_ext(node, k, f"noEvent(if {on} then f{f}[{k + 1}]*{q}w/{g}W*{lam[m]}/({lsum}) else 0)")
+    # table
+    P("  output Real fTable[3](each unit = \"N\") \"total force of the table on the object\";")
+    tab_terms = {k: [] for k in range(3)}
+    for i in spec.table_nodes:
+        P(f"  Real tn{i}(unit = \"N\");")
+        pen = f"(zTable - {p(i, 2)})"
+        eq.append(f"  tn{i} = Functions.normalForce({pen}, -{v(i, 2)}, kTable, cTable, 1.0);")
+        speed = f"sqrt({v(i, 0)}^2 + {v(i, 1)}^2 + vTable^2)"
+        for k in range(2):
+            term = f"(-muTable*tn{i}*{v(i, k)}/{speed})"
+            add_ext(i, k, term)
+            tab_terms[k].append(term)
+        add_ext(i, 2, f"tn{i}")
+        tab_terms[2].append(f"tn{i}")
+    for k in range(3):
+        eq.append(f"  fTable[{k + 1}] = {' + '.join(tab_terms[k]) if tab_terms[k] else '0'};")
+    # springs
+    node_terms: dict[tuple[int, int], list[str]] = {(i, a): [] for i in range(N) for a in range(3)}
+    for e, (i, j) in enumerate(net.edges):
+        dx = [f"({p(j, a)} - {p(i, a)})" for a in range(3)]
+        dv = [f"({v(j, a)} - {v(i, a)})" for a in range(3)]
+        eq.append(f"  L{e} = sqrt(" + " + ".join(f"{d}^2" for d in dx) + ");")
+        rate = " + ".join(f"{dx[a]}*{dv[a]}" for a in range(3))
+        eq.append(f"  t{e} = (Functions.edgeSpringForce(L{e}, {lit(L0[e])}, k{e}, beta) + c{e}*({rate})/L{e})/L{e};")
+        for a in range(3):
+            node_terms[(i, a)].append(f"t{e}*{dx[a]}")
+            node_terms[(j, a)].append(f"-t{e}*{dx[a]}")
+    # node dynamics
+    ext_nodes = sorted({i for (i, _a) in ext})
+    for i in ext_nodes:
+        for ax in AXES:
+            P(f"  Real fe{ax}{i}(unit = \"N\") \"external force on node {i}\";")
+    for (i, a), terms in sorted(ext.items()):
+        pass
+    for i in ext_nodes:
+        for a, ax in enumerate(AXES):
+            eq.append(f"  fe{ax}{i} = {_sum(ext.get((i, a), [])) if ext.get((i, a)) else '0'};")
+    for i in range(N):
+        for a, ax in enumerate(AXES):
+            terms = list(node_terms[(i, a)])
+            if i in ext_nodes:
+                terms.append(f"fe{ax}{i}")
+            grav = f" - m{i}*g" if ax == "z" else ""
+            eq.append(f"  der(u{ax}{i}) = v{ax}{i};")
+            eq.append(f"  massScale*m{i}*der(v{ax}{i}) = {_sum(terms)}{grav};")
+    # object outputs
+    P("  output Real com[3](each unit = \"m\") \"centre of mass\";")
+    P("  output Real vcom[3](each unit = \"m/s\") \"velocity of the centre of mass\";")
+    P("  output Real fNet[3](each unit = \"N\") \"net external force: fingers + table + gravity\";")
+    P("  output Real tNet[3](each unit = \"N.m\") \"net external torque about the centre of mass\";")
+    P("  output Real kineticEnergy(unit = \"J\") \"kinetic energy with the scaled inertia\";")
+    for a, ax in enumerate(AXES):
+        eq.append(f"  com[{a + 1}] = (" + " + ".join(f"{lit(vol[i])}*{p(i, a)}" for i in range(N)) + f")/{lit(mass_total)};")
+        eq.append(f"  vcom[{a + 1}] = (" + " + ".join(f"{lit(vol[i])}*{v(i, a)}" for i in range(N)) + f")/{lit(mass_total)};")
+        fsum = [f"fe{ax}{i}" for i in ext_nodes]
+        grav = " - mass*g" if ax == "z" else ""
+        eq.append(f"  fNet[{a + 1}] = {' + '.join(fsum) if fsum else '0'}{grav};")
+    for a in range(3):
+        b, c = (a + 1) % 3, (a + 2) % 3
+        terms = [f"({p(i, b)} - com[{b + 1}])*fe{AXES[c]}{i} - ({p(i, c)} - com[{c + 1}])*fe{AXES[b]}{i}" for i in ext_nodes]
+        eq.append(f"  tNet[{a + 1}] = {' + '.join(terms) if terms else '0'};")
+    eq.append("  kineticEnergy = 0.5*massScale*(" + " + ".join(f"m{i}*(vx{i}^2 + vy{i}^2 + vz{i}^2)" for i in range(N)) + ");")
+    out += ["equation"] + eq
+    out += ["  annotation(experiment(StartTime = 0, StopTime = 1, Interval = 0.001));", f"end {spec.model_name};", ""]
     return "\n".join(out)

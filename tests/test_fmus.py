@@ -62,6 +62,9 @@ def test_cs_and_me_agree(fmu):
     assert len(cs) == len(me)
     for name in outputs:
         a, b = cs[name].to_numpy(), me[name].to_numpy()
+        if set(np.unique(a)) <= {0.0, 1.0}:  # a flag (stick/slip): may switch one sample apart
+            assert np.mean(a[10:] != b[10:]) < 0.02, f"{name}: flags differ on more than 2 % of samples"
+            continue
         scale = max(np.ptp(a), np.abs(a).max(), 1e-12)
         # compare after the first 10 ms: ME sees the inputs interpolated, CS zero-order held
         err = np.abs(a[10:] - b[10:]).max() / scale

@@ -55,7 +55,7 @@ def test_no_force_without_penetration(single_contact_fmu):
 
 def test_stick_then_slip(single_contact_fmu):
     """Fixed indentation, tangential displacement ramping: |f_t| = k_t*u in stick, mu*f_n in slip."""
-    kt, mu, ct = 2000.0, 0.5, 1.0
+    kt, mu, ct = 1.0e4, 0.5, 1.0
     model = FMUModel.load(single_contact_fmu)
     depth, slide, dt = 0.5e-3, 1.5e-3, 1e-3
     with CoSimulation(model, {"kt": kt, "mu": mu, "ct": ct}) as sim:

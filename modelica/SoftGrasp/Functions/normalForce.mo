@@ -7,7 +7,8 @@ function normalForce "Normal contact force f_n = max(0, K*delta^n + C*delta_dot)
   input Real n(unit = "1") "Exponent of the force-penetration law";
   output Real fn(unit = "N") "Normal force, never pulling";
 algorithm
-  // noEvent: the law is continuous in delta, so no event iteration is needed (and rumoca 0.9.20
-  // would otherwise generate an event for every contact at every crossing).
-  fn := noEvent(if delta > 0 then max(0, K*delta^n + C*deltaDot) else 0);
+  // Written with max/sign instead of an if-expression: rumoca 0.9.20 constant-folds if-expressions
+  // inside functions. max(0, sign(delta)) is 1 in contact and 0 otherwise; relations inside a
+  // function never generate events, and the law is continuous in delta.
+  fn := max(0, sign(delta))*max(0, K*max(delta, 0)^n + C*deltaDot);
 end normalForce;

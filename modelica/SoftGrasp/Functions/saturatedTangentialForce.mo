@@ -15,5 +15,5 @@ algorithm
   limit := mu*max(fn, 0);
   // In slip the anchor follows the contact point (see SingleContact), so the saturated stick force
   // equals the Coulomb force -mu*fn*V_t/|V_t| of eq. 9.
-  ft := noEvent(if trial > limit then limit else if trial < -limit then -limit else trial);
+  ft := min(max(trial, -limit), limit);
 end saturatedTangentialForce;

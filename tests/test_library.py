@@ -1,0 +1,57 @@
+"""modelica/ and fmus/ are in step: generated Modelica is current, and a rebuild reproduces fmus/."""
+
+import zipfile
+
+import pytest
+
+from orchestrator import fmu_build
+from orchestrator.library import FMU_DIR, LIBRARY_MODELS, compare_fmus, stale_files, stale_fmus
+from orchestrator.massspring import Network, calibrate_alpha, lattice_box, uniaxial_modulus
+
+
+def test_generated_modelica_is_current():
+    assert stale_files() == [], "run `softgrasp build-fmus` and commit modelica/ and fmus/"
+
+
+def test_fmus_reproduce_byte_for_byte_from_modelica():
+    """Rebuild every library FMU from modelica/ and compare with the committed fmus/ (stale check)."""
+    assert stale_fmus() == {}, "fmus/ is stale against modelica/: run `softgrasp build-fmus` and commit"
+
+
+def test_compare_detects_a_change(tmp_path):
+    src = FMU_DIR / "SingleContact.fmu"
+    changed = tmp_path / "changed.fmu"
+    with zipfile.ZipFile(src) as zin, zipfile.ZipFile(changed, "w") as zout:
+        for item in zin.infolist():
+            data = zin.read(item.filename)
+            if item.filename == "modelDescription.xml":
+                data = data.replace(b"Penetration", b"Penetratio_")
+            zout.writestr(item, data)
+    assert compare_fmus(src, changed) == ["modelDescription.xml"]
+
+
+def test_deterministic_zip(tmp_path):
+    (tmp_path / "d" / "sub").mkdir(parents=True)
+    (tmp_path / "d" / "b.txt").write_text("b")
+    (tmp_path / "d" / "sub" / "a.txt").write_text("a")
+    fmu_build.write_deterministic_zip(tmp_path / "d", tmp_path / "1.zip")
+    (tmp_path / "d" / "b.txt").touch()  # a new mtime must not change the bytes
+    fmu_build.write_deterministic_zip(tmp_path / "d", tmp_path / "2.zip")
+    assert (tmp_path / "1.zip").read_bytes() == (tmp_path / "2.zip").read_bytes()
+
+
+def test_flattened_library_is_one_package():
+    text = fmu_build.flatten_library()
+    assert text.startswith("package SoftGrasp") and text.rstrip().endswith("end SoftGrasp;")
+    assert "within" not in text
+    for name in LIBRARY_MODELS:
+        assert f"model {name}" in text
+
+
+def test_network_calibration_gives_the_modulus():
+    """The calibrated lattice has Young's modulus E in uniaxial compression (linear, frictionless platens)."""
+    nodes, tets = lattice_box((3, 3, 3), (0.04, 0.04, 0.04))
+    net = Network.from_tets(nodes, tets)
+    alpha = calibrate_alpha(net)
+    E, _nu = uniaxial_modulus(net, net.stiffness(4.928e6, alpha))
+    assert E == pytest.approx(4.928e6, rel=1e-9)
