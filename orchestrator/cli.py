@@ -16,6 +16,7 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "build-fmus": ("orchestrator.commands.build_fmus", "build the FMI 3.0 FMUs of the Modelica library into fmus/"),
     "synth": ("orchestrator.commands.synth", "initial grasp synthesis (Algorithm 1): 3 contacts on a primitive or mesh, with quality metrics"),
     "pregrasp": ("orchestrator.commands.pregrasp", "hand pregrasp (Algorithm 2), arm IK and approach trajectory for 3 contacts"),
+    "identify": ("orchestrator.commands.identify", "fit the foam's E and beta to compression tests (CSV/Excel) with the CompressionTest FMU in the loop"),
 }
 
 
