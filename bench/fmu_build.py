@@ -51,7 +51,8 @@ def main(models: list[str]) -> None:
             for opt in ("-O0", "-O1", "-O2"):
                 out = Path(tmp) / opt / f"{name}.fmu"
                 r = build_fmu(text, f"SoftGrasp.{name}", out, opt=opt, generator_version=modelgen.GENERATOR_VERSION)
-                row["c_lines"], row.setdefault("codegen_s", r.codegen_s)
+                row["c_lines"] = r.c_lines
+                row.setdefault("codegen_s", r.codegen_s)
                 row[f"gcc{opt}"] = r.compile_s
                 row[f"steps{opt}"] = steps_per_second(out, name)
                 print(name, opt, f"codegen {r.codegen_s:.2f} s, gcc {r.compile_s:.2f} s, {row[f'steps{opt}']:.0f} steps/s", flush=True)

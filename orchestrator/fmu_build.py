@@ -202,7 +202,8 @@ def build_fmu(modelica: str, model: str, out: Path, *, opt: str = DEFAULT_OPT, g
         extra.mkdir(parents=True, exist_ok=True)
         (extra / "build.json").write_text(json.dumps({
             "model": model, "generator_version": generator_version, "rumoca": rumoca_version(),
-            "gcc": gcc_version(), "flags": opt, "platform": PLATFORM}, indent=2, sort_keys=True) + "\n")
+            "gcc": gcc_version(), "flags": opt, "platform": PLATFORM,
+            "source_sha256": hashlib.sha256(modelica.encode()).hexdigest()}, indent=2, sort_keys=True) + "\n")
         _check_no_machine_paths(gen, tmp)
         out.parent.mkdir(parents=True, exist_ok=True)
         write_deterministic_zip(gen, out)
@@ -212,6 +213,15 @@ def build_fmu(modelica: str, model: str, out: Path, *, opt: str = DEFAULT_OPT, g
         meta.write_text(json.dumps({"model": model, "modelica_lines": mo_lines, "c_lines": c_lines,
                                     "codegen_s": t_codegen, "compile_s": t_compile, "opt": opt}))
     return BuildReport(model, out, key, False, mo_lines, c_lines, t_codegen, t_compile, opt)
+
+
+def build_info(fmu: Path) -> dict:
+    """The build record ``extra/org.softgrasp/build.json`` of an FMU built here ({} if none)."""
+    try:
+        with zipfile.ZipFile(fmu) as zf:
+            return json.loads(zf.read("extra/org.softgrasp/build.json"))
+    except (KeyError, zipfile.BadZipFile, OSError, ValueError):
+        return {}
 
 
 def _check_no_machine_paths(gen: Path, tmp: Path) -> None:

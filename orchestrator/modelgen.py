@@ -13,6 +13,7 @@ values are literal zeros and the rest geometry may depend on parameters (specime
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -226,14 +227,20 @@ def grasp_body_model(spec: GraspBodySpec) -> str:
     springs (``Functions.edgeSpringForce``) with Kelvin-Voigt edge dampers of damping ratio
     ``zetaEdge`` (relative motion only, so a falling body is not slowed); a rigid table at height
     ``zTable`` (input) with penalty contact and regularised Coulomb friction on the bottom nodes;
-    three rigid hemispherical fingertips whose centres follow the inputs ``c{f}Ref`` through a
+    three rigid hemispherical fingertips whose centres follow the inputs ``c{f}{x,y,z}Ref`` through a
     critically damped filter. Each fingertip contacts the surface facets of its candidate set: per
-    facet the penetration of the sphere through the facet plane and the barycentric position of the
-    centre's projection; the facet-averaged penetration and normal (weights: inside the facet and
+    facet the signed distance of the centre above the facet plane and the barycentric coordinates of
+    its projection; the facet-averaged penetration and normal (weights: inside the facet and
     penetrating) feed the contact law of eq. 4 once per finger (a point contact, as in the paper),
     with stick/slip friction (eqs. 9-10) in rate form on a tangential deformation state ``w{f}``.
     The finger's force is spread on the facet nodes by the same weights times the barycentric
     coordinates.
+
+    rumoca 0.9.20 constraints honoured here: parameters bound to other parameters are frozen at
+    their defaults (so derived quantities are variables, or factored out of per-edge literals: the
+    spring law is linear in its stiffness, k_e = alpha*E*(V_e/L0^2)); function arguments are plain
+    variables, parameters or literals; der() appears only in its own equation (rates are variables);
+    no arrays.
     """
     net = Network.from_tets(spec.nodes, spec.tets)
     X = net.nodes
@@ -241,6 +248,7 @@ def grasp_body_model(spec: GraspBodySpec) -> str:
     faces = np.asarray(spec.surface_faces)
     vol = net.node_volume
     L0 = net.rest_lengths
+    kunit = net.edge_volume / L0**2
     out = _header(spec.model_name, f"Mass-spring body ({N} nodes, {E} springs) grasped by three hemispherical fingertips on a table")
     P = out.append
     P("  // material of the object and numerics of the body")
@@ -266,34 +274,36 @@ def grasp_body_model(spec: GraspBodySpec) -> str:
     P("  parameter Real deltaRamp(unit = \"m\", min = 0) = 1e-4 \"Penetration over which a facet's weight rises from 0 to 1\";")
     P("  parameter Real baryMargin(unit = \"1\", min = 0) = 0.1 \"Barycentric margin over which a facet's weight fades at its border\";")
     P("  parameter Real fCrit(unit = \"Hz\", min = 0) = 20 \"Cut-off of the filter smoothing the fingertip motion\";")
+    P("  parameter Real vSlip(unit = \"m/s\", min = 0) = 1e-6 \"Sliding speed above which a contact at the friction limit counts as slipping\";")
     P("  // table")
     P("  parameter Real kTable(unit = \"N/m\", min = 0) = 2e4 \"Table penalty stiffness per node\";")
     P("  parameter Real cTable(unit = \"N.s/m\", min = 0) = 5 \"Table damping per node\";")
+    P("  parameter Real nTable(unit = \"1\", min = 1) = 1 \"Exponent of the table penalty law\";")
     P("  parameter Real muTable(unit = \"1\", min = 0) = 0.5 \"Table friction coefficient\";")
     P("  parameter Real vTable(unit = \"m/s\", min = 0) = 1e-3 \"Regularisation velocity of table friction\";")
-    P("  final parameter Real Psi(unit = \"Pa\") = Functions.effectiveModulus(E1, nu1, E, nu);")
-    P("  final parameter Real K = Functions.contactStiffness(Psi, R) \"N/m^n\";")
-    P("  final parameter Real C(unit = \"N.s/m\") = Functions.contactDamping(R, gamma);")
-    P("  final parameter Real omega(unit = \"rad/s\") = 2*3.14159265358979323846*fCrit;")
+    for f in range(3):
+        for a, ax in enumerate(AXES):
+            P(f"  parameter Real c{f}{ax}0(unit = \"m\") = {lit(spec.finger_starts[f][a])} \"Initial centre of fingertip {f + 1}, {ax}\";")
+    P("  // derived quantities (variables: see the docstring of modelgen.grasp_body_model)")
+    P("  Real Psi(unit = \"Pa\") = Functions.effectiveModulus(E1, nu1, E, nu) \"eq. 7\";")
+    P("  Real K = Functions.contactStiffness(Psi, R) \"eq. 6, N/m^n\";")
+    P("  Real C(unit = \"N.s/m\") = Functions.contactDamping(R, gamma) \"eq. 8\";")
+    P("  Real omega(unit = \"rad/s\") = 2*3.14159265358979323846*fCrit;")
+    P("  Real kScale(unit = \"Pa\") = alpha*E \"edge stiffness k_e = kScale*V_e/L0_e^2\";")
+    P("  Real cScale = 2*zetaEdge*sqrt(alpha*E*rho*massScale) \"edge damping c_e = cScale*sqrt(V_e/L0_e^2*(V_i + V_j)/4)\";")
     mass_total = float(vol.sum())
-    P(f"  final parameter Real mass(unit = \"kg\") = rho*{lit(mass_total)} \"True mass of the object\";")
-    for i in range(N):
-        P(f"  final parameter Real m{i}(unit = \"kg\") = rho*{lit(vol[i])};")
-    for e in range(E):
-        i, j = net.edges[e]
-        P(f"  final parameter Real k{e}(unit = \"N/m\") = alpha*E*{lit(net.edge_volume[e])}/{lit(L0[e])}^2 \"Functions.springStiffness, inlined\";")
-        P(f"  final parameter Real c{e}(unit = \"N.s/m\") = 2*zetaEdge*sqrt(k{e}*massScale*(m{i} + m{j})/4);")
+    P(f"  output Real mass(unit = \"kg\") = rho*{lit(mass_total)} \"True mass of the object\";")
     P(f"  input Real zTable(unit = \"m\", start = {lit(spec.z_table)}) \"Table height (lower it to take the table away)\";")
     for f in range(3):
         for ax in AXES:
-            P(f"  input Real c{f}{ax}Ref(unit = \"m\", start = 0) \"Commanded centre of fingertip {f + 1}, {ax}\";")
+            P(f"  input Real c{f}{ax}Ref(unit = \"m\", start = {lit(spec.finger_starts[f][AXES.index(ax)])}) \"Commanded centre of fingertip {f + 1}, {ax}\";")
     for f in range(3):
         for ax in AXES:
-            P(f"  parameter Real c{f}{ax}0(unit = \"m\") = {lit(spec.finger_starts[f][AXES.index(ax)])} \"Initial centre of fingertip {f + 1}, {ax}\";")
             P(f"  Real dc{f}{ax}(unit = \"m\", start = 0, fixed = true) \"Displacement of fingertip {f + 1} from its initial centre\";")
-            P(f"  output Real c{f}{ax}(unit = \"m\") \"Centre of fingertip {f + 1}\";")
             P(f"  Real cv{f}{ax}(unit = \"m/s\", start = 0, fixed = true);")
+            P(f"  output Real c{f}{ax}(unit = \"m\") \"Centre of fingertip {f + 1}\";")
             P(f"  Real w{f}{ax}(unit = \"m\", start = 0, fixed = true) \"Tangential deformation of contact {f + 1}\";")
+            P(f"  Real wr{f}{ax}(unit = \"m/s\") \"Rate of w{f}{ax}\";")
     for i in range(N):
         for ax in AXES:
             P(f"  Real u{ax}{i}(unit = \"m\", start = 0, fixed = true);")
@@ -322,99 +332,111 @@ def grasp_body_model(spec: GraspBodySpec) -> str:
             eq.append(f"  der(cv{f}{ax}) = omega^2*(c{f}{ax}Ref - c{f}{ax}) - 2*omega*cv{f}{ax};")
     # contact per finger
     for f, facets in enumerate(spec.contact_facets):
-        wsum, dsum, nsum, vsum = [], [], {a: [] for a in range(3)}, {a: [] for a in range(3)}
+        g = f"F{f}"
+        wsum, dsum = [], []
+        nsum = {a: [] for a in range(3)}
+        vsum = {a: [] for a in range(3)}
         for t in facets:
             a_, b_, c_ = (int(x) for x in faces[t])
             q = f"f{f}t{t}"
-            P(f"  Real {q}n[3] \"unit normal of facet {t}\";")
+            for ax in AXES:
+                P(f"  Real {q}n{ax} \"unit normal of facet {t}\";")
             P(f"  Real {q}d(unit = \"m\") \"distance of fingertip {f + 1} centre above facet {t}\";")
-            P(f"  Real {q}l[3] \"barycentric coordinates of the centre's projection\";")
+            for m in range(3):
+                P(f"  Real {q}l{m} \"barycentric coordinate {m} of the centre's projection\";")
             P(f"  Real {q}w \"contact weight\";")
             e1 = [f"({p(b_, k)} - {p(a_, k)})" for k in range(3)]
             e2 = [f"({p(c_, k)} - {p(a_, k)})" for k in range(3)]
             r = [f"(c{f}{AXES[k]} - {p(a_, k)})" for k in range(3)]
             cross = [f"({e1[1]}*{e2[2]} - {e1[2]}*{e2[1]})", f"({e1[2]}*{e2[0]} - {e1[0]}*{e2[2]})", f"({e1[0]}*{e2[1]} - {e1[1]}*{e2[0]})"]
             norm = "sqrt(" + " + ".join(f"{c}^2" for c in cross) + ")"
-            for k in range(3):
-                eq.append(f"  {q}n[{k + 1}] = {cross[k]}/{norm};")
-            eq.append(f"  {q}d = " + " + ".join(f"{q}n[{k + 1}]*{r[k]}" for k in range(3)) + ";")
+            for k, ax in enumerate(AXES):
+                eq.append(f"  {q}n{ax} = {cross[k]}/{norm};")
+            eq.append(f"  {q}d = " + " + ".join(f"{q}n{AXES[k]}*{r[k]}" for k in range(3)) + ";")
             d00 = " + ".join(f"{e1[k]}^2" for k in range(3))
             d11 = " + ".join(f"{e2[k]}^2" for k in range(3))
             d01 = " + ".join(f"{e1[k]}*{e2[k]}" for k in range(3))
             d20 = " + ".join(f"{r[k]}*{e1[k]}" for k in range(3))
             d21 = " + ".join(f"{r[k]}*{e2[k]}" for k in range(3))
             den = f"(({d00})*({d11}) - ({d01})^2)"
-            eq.append(f"  {q}l[2] = (({d11})*({d20}) - ({d01})*({d21}))/{den};")
-            eq.append(f"  {q}l[3] = (({d00})*({d21}) - ({d01})*({d20}))/{den};")
-            eq.append(f"  {q}l[1] = 1 - {q}l[2] - {q}l[3];")
-            inside = f"min(1, max(0, 0.5 + min({q}l[1], min({q}l[2], {q}l[3]))/(2*baryMargin)))"
+            eq.append(f"  {q}l1 = (({d11})*({d20}) - ({d01})*({d21}))/{den};")
+            eq.append(f"  {q}l2 = (({d00})*({d21}) - ({d01})*({d20}))/{den};")
+            eq.append(f"  {q}l0 = 1 - {q}l1 - {q}l2;")
+            inside = f"min(1, max(0, 0.5 + min({q}l0, min({q}l1, {q}l2))/(2*baryMargin)))"
             eq.append(f"  {q}w = noEvent({inside}*min(1, max(0, (R - {q}d)/deltaRamp)));")
             wsum.append(f"{q}w")
             dsum.append(f"{q}w*(R - {q}d)")
+            lam = [f"min(1, max(0, {q}l{m}))" for m in range(3)]
             for k in range(3):
-                nsum[k].append(f"{q}w*{q}n[{k + 1}]")
-                lam = [f"min(1, max(0, {q}l[{m + 1}]))" for m in range(3)]
+                nsum[k].append(f"{q}w*{q}n{AXES[k]}")
                 vsum[k].append(f"{q}w*(" + " + ".join(f"{lam[m]}*{v(node, k)}" for m, node in enumerate((a_, b_, c_))) + f")/({' + '.join(lam)})")
-        g = f"F{f}"
         P(f"  Real {g}W \"sum of facet weights of contact {f + 1}\";")
-        P(f"  output Real {g}n[3] \"contact normal {f + 1} (outward from the object)\";")
+        for ax in AXES:
+            P(f"  output Real n{f}{ax} \"contact normal {f + 1}, outward from the object\";")
+            P(f"  Real vs{f}{ax}(unit = \"m/s\") \"surface velocity under fingertip {f + 1}\";")
+            P(f"  Real vt{f}{ax}(unit = \"m/s\") \"tangential sliding velocity of fingertip {f + 1}\";")
+            P(f"  Real tr{f}{ax}(unit = \"N\") \"stick force on fingertip {f + 1}\";")
+            P(f"  output Real f{f}{ax}(unit = \"N\") \"force of finger {f + 1} on the object\";")
         P(f"  output Real delta{f}(unit = \"m\") \"penetration of fingertip {f + 1}\";")
-        P(f"  Real {g}vs[3](each unit = \"m/s\") \"surface velocity under fingertip {f + 1}\";")
-        P(f"  Real {g}vt[3](each unit = \"m/s\") \"tangential sliding velocity of fingertip {f + 1}\";")
         P(f"  output Real deltaDot{f}(unit = \"m/s\");")
         P(f"  output Real fn{f}(unit = \"N\") \"normal force of finger {f + 1}\";")
         P(f"  output Real ftTrial{f}(unit = \"N\") \"magnitude of the stick force of finger {f + 1}\";")
         P(f"  output Real ft{f}(unit = \"N\") \"magnitude of the tangential force of finger {f + 1}\";")
-        P(f"  output Real slipping{f}(unit = \"1\") \"1 while contact {f + 1} slips\";")
+        P(f"  output Real slipping{f}(unit = \"1\") \"1 while contact {f + 1} slides at the friction limit\";")
         P(f"  output Real nContact{f}(unit = \"1\") \"number of facets in contact with fingertip {f + 1}\";")
-        P(f"  output Real f{f}[3](each unit = \"N\") \"force of finger {f + 1} on the object\";")
         P(f"  output Real slipRate{f}(unit = \"m/s\") \"slip rate of contact {f + 1}\";")
+        P(f"  Real wn{f}(unit = \"m\") \"magnitude of w{f}\";")
         eq.append(f"  {g}W = {' + '.join(wsum) if wsum else '0'};")
         on = f"{g}W > 1e-12"
         nraw = [f"({' + '.join(nsum[k]) if nsum[k] else '0'})" for k in range(3)]
         nnorm = "max(1e-12, sqrt(" + " + ".join(f"{x}^2" for x in nraw) + "))"
-        for k in range(3):
-            eq.append(f"  {g}n[{k + 1}] = noEvent(if {on} then {nraw[k]}/{nnorm} else 0);")
-            eq.append(f"  {g}vs[{k + 1}] = noEvent(if {on} then ({' + '.join(vsum[k]) if vsum[k] else '0'})/{g}W else 0);")
+        for k, ax in enumerate(AXES):
+            eq.append(f"  n{f}{ax} = noEvent(if {on} then {nraw[k]}/{nnorm} else 0);")
+            eq.append(f"  vs{f}{ax} = noEvent(if {on} then ({' + '.join(vsum[k]) if vsum[k] else '0'})/{g}W else 0);")
         eq.append(f"  delta{f} = noEvent(if {on} then ({' + '.join(dsum) if dsum else '0'})/{g}W else 0);")
-        rel = [f"(cv{f}{AXES[k]} - {g}vs[{k + 1}])" for k in range(3)]
-        vn = " + ".join(f"{g}n[{k + 1}]*{rel[k]}" for k in range(3))
+        rel = [f"(cv{f}{AXES[k]} - vs{f}{AXES[k]})" for k in range(3)]
+        vn = " + ".join(f"n{f}{AXES[k]}*{rel[k]}" for k in range(3))
         eq.append(f"  deltaDot{f} = -({vn});")
-        for k in range(3):
-            eq.append(f"  {g}vt[{k + 1}] = {rel[k]} - ({vn})*{g}n[{k + 1}];")
+        for k, ax in enumerate(AXES):
+            eq.append(f"  vt{f}{ax} = {rel[k]} - ({vn})*n{f}{ax};")
         eq.append(f"  fn{f} = Functions.normalForce(delta{f}, deltaDot{f}, K, C, n);")
         wv = [f"w{f}{ax}" for ax in AXES]
-        wnorm = "sqrt(" + " + ".join(f"{x}^2" for x in wv) + ")"
-        wdotv = " + ".join(f"{wv[k]}*{g}vt[{k + 1}]" for k in range(3))
+        eq.append(f"  wn{f} = sqrt(" + " + ".join(f"{x}^2" for x in wv) + ");")
+        wdotv = " + ".join(f"{wv[k]}*vt{f}{AXES[k]}" for k in range(3))
+        at_limit = f"kt*wn{f} >= mu*fn{f}*(1 - 1e-4)"
         # slip rate: the part of the sliding that would stretch w beyond mu*fn/kt, plus a return term
-        eq.append(f"  slipRate{f} = noEvent(if kt*{wnorm} >= mu*fn{f} and {wnorm} > 0 then max(0, ({wdotv})/{wnorm}) + (kt*{wnorm} - mu*fn{f})/(kt*tauRelax) else 0);")
-        wn = " + ".join(f"{wv[k]}*{g}n[{k + 1}]" for k in range(3))
-        for k in range(3):
-            eq.append(f"  der({wv[k]}) = noEvent(if fn{f} > 0 then {g}vt[{k + 1}] - slipRate{f}*{wv[k]}/max({wnorm}, 1e-15) - ({wn})*{g}n[{k + 1}]/tauRelax else -{wv[k]}/tauReset);")
-        trial = [f"(-(kt*{wv[k]} + ct*der({wv[k]})))" for k in range(3)]
-        tnorm = "sqrt(" + " + ".join(f"{x}^2" for x in trial) + ")"
-        eq.append(f"  ftTrial{f} = {tnorm};")
+        eq.append(f"  slipRate{f} = noEvent(if {at_limit} and wn{f} > 0 then max(0, ({wdotv})/wn{f}) + max(0, kt*wn{f} - mu*fn{f})/(kt*tauRelax) else 0);")
+        wn = " + ".join(f"{wv[k]}*n{f}{AXES[k]}" for k in range(3))
+        for k, ax in enumerate(AXES):
+            eq.append(f"  der(w{f}{ax}) = wr{f}{ax};")
+            eq.append(f"  wr{f}{ax} = noEvent(if fn{f} > 0 then vt{f}{ax} - slipRate{f}*w{f}{ax}/max(wn{f}, 1e-15) - ({wn})*n{f}{ax}/tauRelax else -w{f}{ax}/tauReset);")
+            eq.append(f"  tr{f}{ax} = -(kt*w{f}{ax} + ct*wr{f}{ax});")
+        eq.append(f"  ftTrial{f} = sqrt(" + " + ".join(f"tr{f}{ax}^2" for ax in AXES) + ");")
         eq.append(f"  ft{f} = min(ftTrial{f}, mu*fn{f});")
-        eq.append(f"  slipping{f} = noEvent(if fn{f} > 0 and kt*{wnorm} >= mu*fn{f}*(1 - 1e-6) then 1 else 0);")
+        eq.append(f"  slipping{f} = noEvent(if fn{f} > 0 and {at_limit} and sqrt(" + " + ".join(f"vt{f}{ax}^2" for ax in AXES) + ") > vSlip then 1 else 0);")
         eq.append(f"  nContact{f} = " + (" + ".join(f"noEvent(if {q}w > 0 then 1 else 0)" for q in (f'f{f}t{t}' for t in facets)) or "0") + ";")
         scale = f"noEvent(if ftTrial{f} > mu*fn{f} then mu*fn{f}/ftTrial{f} else 1)"
-        for k in range(3):
+        for k, ax in enumerate(AXES):
             # force of the finger on the object: -(normal push on the finger + friction on the finger)
-            eq.append(f"  f{f}[{k + 1}] = -(fn{f}*{g}n[{k + 1}] + {trial[k]}*{scale});")
+            eq.append(f"  f{f}{ax} = -(fn{f}*n{f}{ax} + tr{f}{ax}*{scale});")
         for t in facets:
             q = f"f{f}t{t}"
-            lam = [f"min(1, max(0, {q}l[{m + 1}]))" for m in range(3)]
+            lam = [f"min(1, max(0, {q}l{m}))" for m in range(3)]
             lsum = " + ".join(lam)
             for m, node in enumerate(int(x) for x in faces[t]):
-                for k in range(3):
-                    add_ext(node, k, f"noEvent(if {on} then f{f}[{k + 1}]*{q}w/{g}W*{lam[m]}/({lsum}) else 0)")
+                for k, ax in enumerate(AXES):
+                    add_ext(node, k, f"noEvent(if {on} then f{f}{ax}*{q}w/{g}W*{lam[m]}/({lsum}) else 0)")
     # table
-    P("  output Real fTable[3](each unit = \"N\") \"total force of the table on the object\";")
+    for ax in AXES:
+        P(f"  output Real fTable{ax}(unit = \"N\") \"force of the table on the object\";")
     tab_terms = {k: [] for k in range(3)}
     for i in spec.table_nodes:
+        P(f"  Real tp{i}(unit = \"m\") \"penetration of node {i} into the table\";")
+        P(f"  Real tpr{i}(unit = \"m/s\");")
         P(f"  Real tn{i}(unit = \"N\");")
-        pen = f"(zTable - {p(i, 2)})"
-        eq.append(f"  tn{i} = Functions.normalForce({pen}, -{v(i, 2)}, kTable, cTable, 1.0);")
+        eq.append(f"  tp{i} = zTable - {p(i, 2)};")
+        eq.append(f"  tpr{i} = -{v(i, 2)};")
+        eq.append(f"  tn{i} = Functions.normalForce(tp{i}, tpr{i}, kTable, cTable, nTable);")
         speed = f"sqrt({v(i, 0)}^2 + {v(i, 1)}^2 + vTable^2)"
         for k in range(2):
             term = f"(-muTable*tn{i}*{v(i, k)}/{speed})"
@@ -422,8 +444,8 @@ def grasp_body_model(spec: GraspBodySpec) -> str:
             tab_terms[k].append(term)
         add_ext(i, 2, f"tn{i}")
         tab_terms[2].append(f"tn{i}")
-    for k in range(3):
-        eq.append(f"  fTable[{k + 1}] = {' + '.join(tab_terms[k]) if tab_terms[k] else '0'};")
+    for k, ax in enumerate(AXES):
+        eq.append(f"  fTable{ax} = {' + '.join(tab_terms[k]) if tab_terms[k] else '0'};")
     # springs
     node_terms: dict[tuple[int, int], list[str]] = {(i, a): [] for i in range(N) for a in range(3)}
     for e, (i, j) in enumerate(net.edges):
@@ -431,7 +453,8 @@ def grasp_body_model(spec: GraspBodySpec) -> str:
         dv = [f"({v(j, a)} - {v(i, a)})" for a in range(3)]
         eq.append(f"  L{e} = sqrt(" + " + ".join(f"{d}^2" for d in dx) + ");")
         rate = " + ".join(f"{dx[a]}*{dv[a]}" for a in range(3))
-        eq.append(f"  t{e} = (Functions.edgeSpringForce(L{e}, {lit(L0[e])}, k{e}, beta) + c{e}*({rate})/L{e})/L{e};")
+        cfac = math.sqrt(kunit[e] * (vol[i] + vol[j]) / 4)
+        eq.append(f"  t{e} = (kScale*Functions.edgeSpringForce(L{e}, {lit(L0[e])}, {lit(kunit[e])}, beta) + cScale*{lit(cfac)}*({rate})/L{e})/L{e};")
         for a in range(3):
             node_terms[(i, a)].append(f"t{e}*{dx[a]}")
             node_terms[(j, a)].append(f"-t{e}*{dx[a]}")
@@ -440,36 +463,35 @@ def grasp_body_model(spec: GraspBodySpec) -> str:
     for i in ext_nodes:
         for ax in AXES:
             P(f"  Real fe{ax}{i}(unit = \"N\") \"external force on node {i}\";")
-    for (i, a), terms in sorted(ext.items()):
-        pass
     for i in ext_nodes:
         for a, ax in enumerate(AXES):
-            eq.append(f"  fe{ax}{i} = {_sum(ext.get((i, a), [])) if ext.get((i, a)) else '0'};")
+            eq.append(f"  fe{ax}{i} = {_sum(ext[(i, a)]) if ext.get((i, a)) else '0'};")
     for i in range(N):
         for a, ax in enumerate(AXES):
             terms = list(node_terms[(i, a)])
             if i in ext_nodes:
                 terms.append(f"fe{ax}{i}")
-            grav = f" - m{i}*g" if ax == "z" else ""
+            grav = " - g/massScale" if ax == "z" else ""
             eq.append(f"  der(u{ax}{i}) = v{ax}{i};")
-            eq.append(f"  massScale*m{i}*der(v{ax}{i}) = {_sum(terms)}{grav};")
+            eq.append(f"  der(v{ax}{i}) = ({_sum(terms)})/(massScale*rho*{lit(vol[i])}){grav};")
     # object outputs
-    P("  output Real com[3](each unit = \"m\") \"centre of mass\";")
-    P("  output Real vcom[3](each unit = \"m/s\") \"velocity of the centre of mass\";")
-    P("  output Real fNet[3](each unit = \"N\") \"net external force: fingers + table + gravity\";")
-    P("  output Real tNet[3](each unit = \"N.m\") \"net external torque about the centre of mass\";")
+    for ax in AXES:
+        P(f"  output Real com{ax}(unit = \"m\") \"centre of mass\";")
+        P(f"  output Real vcom{ax}(unit = \"m/s\") \"velocity of the centre of mass\";")
+        P(f"  output Real fNet{ax}(unit = \"N\") \"net external force: fingers + table + gravity\";")
+        P(f"  output Real tNet{ax}(unit = \"N.m\") \"net external torque about the centre of mass\";")
     P("  output Real kineticEnergy(unit = \"J\") \"kinetic energy with the scaled inertia\";")
     for a, ax in enumerate(AXES):
-        eq.append(f"  com[{a + 1}] = (" + " + ".join(f"{lit(vol[i])}*{p(i, a)}" for i in range(N)) + f")/{lit(mass_total)};")
-        eq.append(f"  vcom[{a + 1}] = (" + " + ".join(f"{lit(vol[i])}*{v(i, a)}" for i in range(N)) + f")/{lit(mass_total)};")
+        eq.append(f"  com{ax} = (" + " + ".join(f"{lit(vol[i])}*{p(i, a)}" for i in range(N)) + f")/{lit(mass_total)};")
+        eq.append(f"  vcom{ax} = (" + " + ".join(f"{lit(vol[i])}*{v(i, a)}" for i in range(N)) + f")/{lit(mass_total)};")
         fsum = [f"fe{ax}{i}" for i in ext_nodes]
         grav = " - mass*g" if ax == "z" else ""
-        eq.append(f"  fNet[{a + 1}] = {' + '.join(fsum) if fsum else '0'}{grav};")
-    for a in range(3):
+        eq.append(f"  fNet{ax} = {' + '.join(fsum) if fsum else '0'}{grav};")
+    for a, ax in enumerate(AXES):
         b, c = (a + 1) % 3, (a + 2) % 3
-        terms = [f"({p(i, b)} - com[{b + 1}])*fe{AXES[c]}{i} - ({p(i, c)} - com[{c + 1}])*fe{AXES[b]}{i}" for i in ext_nodes]
-        eq.append(f"  tNet[{a + 1}] = {' + '.join(terms) if terms else '0'};")
-    eq.append("  kineticEnergy = 0.5*massScale*(" + " + ".join(f"m{i}*(vx{i}^2 + vy{i}^2 + vz{i}^2)" for i in range(N)) + ");")
+        terms = [f"({p(i, b)} - com{AXES[b]})*fe{AXES[c]}{i} - ({p(i, c)} - com{AXES[c]})*fe{AXES[b]}{i}" for i in ext_nodes]
+        eq.append(f"  tNet{ax} = {' + '.join(terms) if terms else '0'};")
+    eq.append("  kineticEnergy = 0.5*massScale*rho*(" + " + ".join(f"{lit(vol[i])}*(vx{i}^2 + vy{i}^2 + vz{i}^2)" for i in range(N)) + ");")
     out += ["equation"] + eq
     out += ["  annotation(experiment(StartTime = 0, StopTime = 1, Interval = 0.001));", f"end {spec.model_name};", ""]
     return "\n".join(out)

@@ -89,3 +89,22 @@ def test_unknown_variable_names_nearest(single_contact_fmu):
     model = FMUModel.load(single_contact_fmu)
     with pytest.raises(FMUError, match="did you mean.*nu2"):
         model.variable("nu_2")
+
+
+@pytest.mark.parametrize("fmu", FMUS, ids=lambda p: p.stem)
+def test_sources_build_with_a_plain_c_compiler(fmu, tmp_path):
+    """An importing tool rebuilds the binary from sources/ alone (buildDescription.xml), even at -O0,
+    and the library loads with every symbol resolved."""
+    import ctypes
+    import re
+    import subprocess
+
+    with zipfile.ZipFile(fmu) as zf:
+        zf.extractall(tmp_path)
+    desc = (tmp_path / "sources" / "buildDescription.xml").read_text()
+    sources = re.findall(r'<SourceFile name="([^"]+)"', desc)
+    assert sources
+    out = tmp_path / "rebuilt.so"
+    subprocess.run(["gcc", "-shared", "-fPIC", "-O0", "-std=c99", "-o", str(out), *sources, "-lm"],
+                   cwd=tmp_path / "sources", check=True, capture_output=True)
+    ctypes.CDLL(str(out), mode=ctypes.RTLD_GLOBAL | 2)  # RTLD_NOW: fails on an undefined symbol

@@ -61,7 +61,7 @@ equation
   // moving outward), relaxed back onto the limit when fn drops; reset onto the point out of contact.
   der(anchor) = anchorRate;
   // (the slip test has a relative tolerance of 1e-4 so that |w| resting on the limit reads as slip)
-  anchorRate = noEvent(if delta <= 0 then w/tauReset else if abs(w) >= wLimit*(1 - 1e-4) then (if w*uDot > 0 then uDot else 0) + (abs(w) - wLimit)*sign(w)/tauRelax else 0);
+  anchorRate = noEvent(if delta <= 0 then w/tauReset else if abs(w) >= wLimit*(1 - 1e-4) then (if w*uDot > 0 then uDot else 0) + (w - wLimit*w/max(abs(w), 1e-15))/tauRelax else 0);
   // Function arguments are plain variables: rumoca 0.9.20 crashes on expression arguments to
   // functions using min/max, and mishandles der() used outside its own equation.
   wDot = uDot - anchorRate;

@@ -13,6 +13,8 @@ def add_arguments(parser) -> None:
     parser.add_argument("--out", type=Path, default=FMU_DIR, help="output folder (default: fmus/)")
     parser.add_argument("--opt", default=DEFAULT_OPT, choices=["-O0", "-O1", "-O2"], help="gcc optimisation level")
     parser.add_argument("--check", action="store_true", help="only report whether fmus/ is stale against modelica/")
+    parser.add_argument("--paper-bodies", action="store_true",
+                        help="also build the grasp bodies of the paper's sphere, cube and cylinder (about 1-2 min each)")
 
 
 def run(args) -> int:
@@ -33,4 +35,11 @@ def run(args) -> int:
         return 1 if (files or fmus) else 0
     for r in build_library(args.out, args.models, opt=args.opt, progress=lambda n: print(f"building {n} ...", flush=True)):
         print(f"  {r.fmu.name}: {r.modelica_lines} Modelica lines, {r.c_lines} C lines, codegen {r.codegen_s:.1f} s, gcc {r.opt} {r.compile_s:.1f} s")
+    if args.paper_bodies:
+        from ..closing import PAPER_FMU_NAMES, build_paper_body
+
+        for name in PAPER_FMU_NAMES:
+            print(f"building the grasp body of the paper's {name} ...", flush=True)
+            b = build_paper_body(name, args.out)
+            print(f"  {b.path.name}: codegen {b.codegen_s:.1f} s, gcc {b.compile_s:.1f} s{' (up to date)' if b.cached else ''}")
     return 0

@@ -7,8 +7,9 @@ function normalForce "Normal contact force f_n = max(0, K*delta^n + C*delta_dot)
   input Real n(unit = "1") "Exponent of the force-penetration law";
   output Real fn(unit = "N") "Normal force, never pulling";
 algorithm
-  // Written with max/sign instead of an if-expression: rumoca 0.9.20 constant-folds if-expressions
-  // inside functions. max(0, sign(delta)) is 1 in contact and 0 otherwise; relations inside a
-  // function never generate events, and the law is continuous in delta.
-  fn := max(0, sign(delta))*max(0, K*max(delta, 0)^n + C*deltaDot);
+  // No if-expression and no sign(): rumoca 0.9.20 constant-folds if-expressions inside functions
+  // and writes sign() into C as an undefined function. The contact indicator is a ramp over
+  // 1e-12 m of penetration, i.e. exactly 1 for any physical contact and 0 without one (so that
+  // damping alone never pulls or pushes out of contact).
+  fn := min(1, max(0, delta/1e-12))*max(0, K*max(delta, 0)^n + C*deltaDot);
 end normalForce;
