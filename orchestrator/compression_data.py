@@ -281,7 +281,8 @@ def _read_table(path: Path, sheet) -> tuple[pd.DataFrame, int]:
         if suffix in (".xlsx", ".xlsm", ".xls", ".ods"):
             frame = pd.read_excel(path, sheet_name=sheet, dtype=object)
         else:
-            frame = pd.read_csv(path, sep=None, engine="python", dtype=str, skipinitialspace=True, skip_blank_lines=False)
+            frame = pd.read_csv(path, sep=None, engine="python", dtype=str, skipinitialspace=True, skip_blank_lines=False,
+                                keep_default_na=False)  # "n/a", "NaN" are reported, not read as missing
     except (ValueError, KeyError) as exc:
         raise InputError(f"cannot read the table: {exc}", source=src) from None
     except (pd.errors.ParserError, pd.errors.EmptyDataError, UnicodeDecodeError) as exc:
