@@ -21,9 +21,10 @@ How the FMU is run (quasi-static)
     the model's time scale, independent of E, and times scale with h / 40 mm. With gravity off the
     equations are then exactly homogeneous in E: the model stress is ``E * s(strain; beta)``
     (checked to 1e-14). So the E column of the Jacobian is analytic, simulations are cached by beta
-    and only beta costs finite-difference simulations. The light damping (300 1/s, ~1 % of
-    critical) keeps the viscous lag of the ramp below 0.15 % of the static stress at 0.5 % strain
-    and below 0.05 % above 2 % (against ramp-and-hold static points).
+    and only beta costs finite-difference simulations. The light damping (300 1/s at h = 40 mm,
+    ~1 % of critical) keeps the ramp's viscous lag small: against ramp-and-hold static equilibria
+    (critical damping, 0.15 s hold) the ramp's stress is within 0.05 % from 0.2 % to 10 % strain for
+    a 40 mm cube and a 40 x 30 mm cylinder (0.11 % at 0.2 % strain for a slender 30 x 60 mm one).
 
 Statistics
     Covariance ``s^2 (J^T J)^-1`` with ``s^2 = SSR / (n - p)`` (pseudo-inverse, so a singular

@@ -52,6 +52,21 @@ def test_model_is_homogeneous_in_E(fmu_dir):
     np.testing.assert_allclose(a.stress / PAPER_E, b.stress / 0.3e6, rtol=1e-9, atol=1e-12)
 
 
+def test_quasi_static_ramp_matches_static_equilibrium(fmu_dir):
+    """One ramp samples the whole curve: its stress equals ramp-and-hold equilibria (0.15 s hold,
+    critical damping, the FMU's own density) to 0.1 %."""
+    from orchestrator.cosim import simulate_cs
+
+    model = CompressionModel(Specimen("cylinder", 0.04, 0.03), fmu_dir)
+    strains = np.array([0.005, 0.08])
+    ramp = model.predict(1e6, 3.0, strains, 0.08)
+    for e, value in zip(strains, ramp):
+        p = {**model.parameters(1e6, 3.0), "d": 2.5e4 * 0.04 / 0.03, "rho": 50.0}
+        tr = simulate_cs(model.fmu, p, lambda t: {"dRef": e * 0.03 * min(t / 0.05, 1)}, 0.2, 1e-3, outputs=["strain", "stress"])
+        static = tr.stress.iloc[-1] * e / tr.strain.iloc[-1]
+        assert value == pytest.approx(static, rel=1e-3)
+
+
 def test_small_strain_data_leave_beta_not_identifiable(fmu_dir):
     strain = np.linspace(0.001, 0.012, 8)
     tests = [synthetic_test("cube", 0.04, 0.04, PAPER_E, 4.0, strain, noise=0.004, seed=5, fmu_dir=fmu_dir)]
@@ -64,11 +79,14 @@ def test_small_strain_data_leave_beta_not_identifiable(fmu_dir):
 
 def test_fixed_parameters_are_held(fmu_dir):
     strain = np.linspace(0.002, 0.08, 10)
-    tests = [synthetic_test("cube", 0.04, 0.04, PAPER_E, 3.0, strain, noise=0.003, seed=6, fmu_dir=fmu_dir)]
+    tests = [synthetic_test("cube", 0.04, 0.04, PAPER_E, 3.0, strain, noise=0.003, seed=6, fmu_dir=fmu_dir, lateral=True)]
     res = identify(tests, fixed={"beta": 3.0}, fmu_dir=fmu_dir)
     assert res.free == ["E"] and res.estimates["beta"] == 3.0 and "beta" not in res.se
     assert res.evaluations == 1          # E alone: one simulation, analytic Jacobian
     _within_ci(res, {"E": PAPER_E})
+    # lateral data: their apparent Poisson ratio is reported, the model's lattice one differs from 0.39
+    assert res.nu_apparent == pytest.approx(res.nu_lattice, rel=0.15) and res.nu_lattice < 0.1
+    assert f"apparent Poisson ratio of {res.nu_apparent:.3f}" in res.warnings[0]
     res = identify(tests, fixed={"E": PAPER_E}, beta_starts=[2.0], fmu_dir=fmu_dir)
     assert res.free == ["beta"] and res.estimates["E"] == PAPER_E
     _within_ci(res, {"beta": 3.0})
