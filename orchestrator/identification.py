@@ -64,6 +64,7 @@ UNITS = {"E": "Pa", "beta": "1"}
 DEFAULT_BOUNDS = {"beta": (0.0, 50.0)}   # E: E0 / 50 .. 50 E0
 DEFAULT_BETA_STARTS = (0.0, 2.0, 8.0)
 KAPPA_LIMIT = 1e3
+NRMSE_LIMIT = 0.03      # a worse fit is reported as a model mismatch
 TANGENT_LIMIT = 0.25    # x E: the model is unreliable where its tangent modulus is lower (near buckling)
 REL_SE_LIMIT = 0.5
 NU_NOTE = ("nu is not identifiable from these compression tests with this model: the mass-spring lattice's "
@@ -432,6 +433,11 @@ def identify(tests: Sequence[CompressionTest], *, fixed: Mapping[str, float] | N
     warnings.insert(0, note)
 
     sst = float(np.sum((y - y.mean()) ** 2))
+    nrmse_all = math.sqrt(ssr / n) / float(np.ptp(y)) if np.ptp(y) > 0 else math.inf
+    if nrmse_all > NRMSE_LIMIT:
+        warnings.append(f"the model does not describe these data well (NRMSE {nrmse_all * 100:.3g} % > {NRMSE_LIMIT * 100:g} %, "
+                        f"R^2 {1 - ssr / sst if sst > 0 else math.nan:.4f}): the standard errors and intervals assume a correct "
+                        "model and are not meaningful; look at fit.png (strain range, toe region, sign, units)")
     per_test = []
     offset = 0
     for t in tests:

@@ -114,6 +114,8 @@ def test_reads_units_signs_and_the_loading_branch(tmp_path):
     np.testing.assert_allclose(t.stress, np.array([0, 40, 75, 105]) / (np.pi * 0.04 ** 2 / 4))
     assert any("sign flipped" in n for n in t.notes) and any("loading branch" in n for n in t.notes)
     assert read_test(path, CMAP, branch="all").n == 5
+    t = read_test(path, CMAP, max_strain=0.015)
+    assert t.n == 2 and any("beyond 1.5 % strain dropped" in n for n in t.notes)
     # strain in % and stress in kPa, positive in compression
     cmap = ColumnMap(columns={"strain": ColumnSpec("e", "%"), "stress": ColumnSpec("s", "kPa")}, shape="cube",
                      width=0.04, height=0.04)
