@@ -8,7 +8,7 @@ contact normals, or the hand kinematics' paths) and steps the FMU:
 1. **approach**: each fingertip moves toward its contact at ``approach_speed`` until it touches;
 2. **squeeze**: fingers go on at a speed that falls as their force rises (force-limited closing,
    ``v = squeeze_speed * max(0, 1 - fn / force_cap)``) until the grasp can hold the object's
-   weight with a safety factor: ``mu * sum(fn) >= safety * m * g``;
+   weight with a safety factor: :func:`holding_capacity` ``>= safety * m * g``;
 3. **settle**: finger commands are held until *static equilibrium* (below), whose contact forces
    are the per-finger thresholds.
 
@@ -57,7 +57,7 @@ class ClosingOptions:
     touch_speed: float = 0.002       # m/s, the last `slow_zone` before contact
     squeeze_speed: float = 0.002     # m/s
     force_cap: float = 20.0          # N, per finger: closing speed falls to zero there
-    safety: float = 2.0              # holding capacity mu*sum(fn) over the weight
+    safety: float = 2.0              # holding capacity (holding_capacity) over the weight
     max_depth: float = 0.02          # m, largest advance past the touching point
     window: float = 0.05             # s, equilibrium window
     force_tol: float = 0.02          # of the weight
@@ -68,6 +68,7 @@ class ClosingOptions:
     lift_time: float = 0.3           # s, lowering time
     lift_hold: float = 0.5           # s, hold after lowering
     slip_tol: float = 2e-3           # m
+    creep_tol: float = 2e-5          # m/s, largest sliding speed of the object at the end of the lift hold
     # Numerical relaxation: damping that only shapes the transient (the static thresholds do not
     # depend on it; tests check). The paper's gamma is not given; these make the object's rigid
     # motion between the fingers about critically damped with the scaled inertia.
@@ -288,8 +289,10 @@ def close_grasp(fmu: BodyFMU, contacts: GraspContacts, parameters: dict, options
     with CoSimulation(model, params, outputs=outputs, inputs={**commands, "zTable": 0.0}) as sim:
         out = sim.outputs()
         hold_since = None
+        at_max_depth = False
         while sim.time < o.t_max:
             fn = np.array([out[f"fn{f}"] for f in range(3)])
+            normals = np.array([[out[f"n{f}{ax}"] for ax in "xyz"] for f in range(3)])
             if phase in ("approach", "squeeze"):
                 for f in range(3):
                     if s_touch[f] is None and fn[f] > 0:
@@ -301,16 +304,21 @@ def close_grasp(fmu: BodyFMU, contacts: GraspContacts, parameters: dict, options
                         s[f] += o.squeeze_speed * max(0.0, 1.0 - fn[f] / o.force_cap) * o.dt
                 if all(t is not None for t in s_touch):
                     phase = "squeeze"
-                    if mu * fn.sum() >= o.safety * weight:
+                    if holding_capacity(fn, normals, mu) >= o.safety * weight:
                         phase, hold_since = "settle", sim.time
-                if any(st is not None and s[f] - st >= o.max_depth for f, st in enumerate(s_touch)) and phase != "settle":
+                at_max_depth = any(st is not None and s[f] - st >= o.max_depth for f, st in enumerate(s_touch))
+                if at_max_depth and phase != "settle":
                     phase, hold_since = "settle", sim.time
                 commands = {f"c{f}{ax}Ref": float(centre(f, s[f])[k]) for f in range(3) for k, ax in enumerate("xyz")}
             out = sim.step(o.dt, commands)
             if phase == "settle" and sim.time - hold_since >= o.window:
                 tr = sim.trace().iloc[-window_n:]
                 ok, res = _equilibrium(tr, weight, fmu.radius, o)
-                if ok:
+                if ok and holding_capacity(fn, normals, mu) < o.safety * weight and not at_max_depth:
+                    # settled below the holding capacity (an impact overshoot ended the squeeze
+                    # early): go on squeezing
+                    phase = "squeeze"
+                elif ok:
                     eq_time = sim.time
                     break
         trace_close = sim.trace()
@@ -333,6 +341,10 @@ def close_grasp(fmu: BodyFMU, contacts: GraspContacts, parameters: dict, options
             out = sim.step(o.dt, {"zTable": z})
             slip += o.dt * np.array([out[f"slipRate{f}"] for f in range(3)])
         trace = sim.trace()
+        # creep: the object's speed relative to the fingertips over the last window of the hold
+        last = trace.iloc[-window_n:]
+        rel_z = last.comz - sum(last[f"c{f}z"] for f in range(3)) / 3
+        creep = float(-(rel_z.iloc[-1] - rel_z.iloc[0]) / max(last.time.iloc[-1] - last.time.iloc[0], 1e-12))
     trace["phase"] = np.where(trace.time <= eq_time + 1e-12, "close", "lift")
     com1 = np.array([out[f"com{ax}"] for ax in "xyz"])
     tips1 = np.mean([[out[f"c{f}{ax}"] for ax in "xyz"] for f in range(3)], axis=0)
@@ -341,12 +353,17 @@ def close_grasp(fmu: BodyFMU, contacts: GraspContacts, parameters: dict, options
     worst = int(np.argmax(slip))
     if not table_left:
         stable, reason = False, "the object still rests on the lowered table"
+    elif creep > o.creep_tol:
+        stable, reason = False, (f"object slides out in the lift check: it still moves down at {creep * 1e3:.3f} mm/s "
+                                 f"(numerical time) relative to the fingertips after {o.lift_hold:g} s; COM drop "
+                                 f"{drop * 1e3:.2f} mm, finger {worst + 1} slipped {slip[worst] * 1e3:.2f} mm")
     elif drop > o.slip_tol or slip.max() > o.slip_tol:
         stable, reason = False, (f"object slipped in the lift check: COM dropped {drop * 1e3:.2f} mm relative to the "
                                  f"fingertips; finger {worst + 1} slipped {slip[worst] * 1e3:.2f} mm (tolerance {o.slip_tol * 1e3:g} mm)")
     else:
         stable, reason = True, (f"held without the table: COM drop {drop * 1e3:.2f} mm, largest finger slip "
-                                f"{slip.max() * 1e3:.3f} mm (tolerance {o.slip_tol * 1e3:g} mm)")
+                                f"{slip.max() * 1e3:.3f} mm (tolerance {o.slip_tol * 1e3:g} mm), final creep "
+                                f"{creep * 1e3:.4f} mm/s")
     return ClosingResult(thresholds, tangential, True, eq_time, touch_t, stable, reason, slip, drop, trace, residuals)
 
 
@@ -373,17 +390,73 @@ PAPER_FMU_NAMES = {"sphere": "GraspBodySphere", "cube": "GraspBodyCube", "cylind
 
 
 def paper_grasp(name: str, *, q1_max: float = 0.3) -> tuple[object, GraspContacts]:
-    """The paper's object ``name`` at the paper's resolution and its Algorithm-1 contacts."""
+    """The paper's object ``name`` at the paper's resolution and its Algorithm-1 contacts
+    (paper criterion, with the table and normal constraints below)."""
     from .meshing import paper_object
     from .synthesis import synthesize
 
+    from .synthesis import SynthesisConstraints
+
     mesh = paper_object(name)
-    syn = synthesize(mesh.surface_points(), mesh.center_of_mass(), normals=mesh.surface_normals(), q1_max=q1_max)
-    idx = list(syn.indices)
-    return mesh, GraspContacts(mesh.surface_points()[idx], mesh.surface_normals()[idx])
+    points, normals = mesh.surface_points(), mesh.surface_normals()
+    idx = liftable_points(points, normals)
+    # contacts at least 12 mm above the table (a 10 mm fingertip must not reach under it), normals
+    # within 30 deg of the grasp plane (fingers push across the object, not along it)
+    constraints = SynthesisConstraints(z_table=float(points[:, 2].min()), table_margin=0.012,
+                                       max_normal_deviation=math.radians(30))
+    syn = synthesize(points[idx], mesh.center_of_mass(), normals=normals[idx], q1_max=q1_max,
+                     constraints=constraints)
+    chosen = idx[list(syn.indices)]
+    return mesh, GraspContacts(points[chosen], normals[chosen])
+
+
+def liftable_points(points: np.ndarray, normals: np.ndarray, max_tilt: float = math.radians(30)) -> np.ndarray:
+    """Indices of the surface points whose outward normal is within ``max_tilt`` of horizontal.
+
+    A finger pressing on a face that looks up or down pushes the object into or off the table
+    instead of holding it by friction: for a lift only near-horizontal normals are useful
+    (a pre-selection of the paper's point set Omega)."""
+    return np.flatnonzero(np.abs(normals[:, 2]) <= math.sin(max_tilt))
+
+
+def holding_capacity(fn: np.ndarray, normals: np.ndarray, mu: float, n_edges: int = 8) -> float:
+    """Largest weight (N) the three contacts can hold against gravity at their present normal forces.
+
+    Each contact force is ``fn_f`` along the inward normal plus a friction force inside the Coulomb
+    cone (an ``n_edges`` pyramid); the fingers must then balance the weight W (along -z) with their
+    horizontal components cancelling. A linear programme (scipy's HiGHS) maximises W. Torques are not
+    balanced here (the lift check tests the full equilibrium). ``normals``: (3, 3) outward unit normals.
+    """
+    from scipy.optimize import linprog
+
+    fn = np.asarray(fn, float)
+    if np.all(fn <= 0):
+        return 0.0
+    cols = []
+    for f in range(3):
+        n = np.asarray(normals[f], float)
+        n = n / max(np.linalg.norm(n), 1e-12)
+        u = np.cross(n, [1.0, 0.0, 0.0] if abs(n[0]) < 0.9 else [0.0, 1.0, 0.0])
+        u /= np.linalg.norm(u)
+        v = np.cross(n, u)
+        for k in range(n_edges):
+            a = 2 * math.pi * k / n_edges
+            cols.append((f, -n + mu * (math.cos(a) * u + math.sin(a) * v)))
+    nvar = len(cols) + 1  # the lambdas, then W
+    A_eq = np.zeros((6, nvar))
+    b_eq = np.zeros(6)
+    for j, (f, d) in enumerate(cols):
+        A_eq[:3, j] = d              # sum of contact forces on the object ...
+        A_eq[3 + f, j] = 1.0         # ... with the normal force of contact f fixed
+    A_eq[2, -1] = -1.0               # ... equals +W along z (holding the weight)
+    b_eq[3:] = np.maximum(fn, 0.0)
+    c = np.zeros(nvar)
+    c[-1] = -1.0
+    res = linprog(c, A_eq=A_eq, b_eq=b_eq, bounds=[(0, None)] * nvar, method="highs")
+    return float(res.x[-1]) if res.status == 0 else 0.0
 
 
 def build_paper_body(name: str, out_dir: Path = FMU_DIR, *, R: float = 0.01) -> BodyFMU:
     """Build the grasp-body FMU of a paper object (committed in fmus/) for its Algorithm-1 grasp."""
     mesh, contacts = paper_grasp(name)
-    return body_fmu(mesh, contacts, R=R, out=Path(out_dir) / f"{PAPER_FMU_NAMES[name]}.fmu", cache_dir=None)
+    return body_fmu(mesh, contacts, R=R, out=Path(out_dir) / f"{PAPER_FMU_NAMES[name]}.fmu")

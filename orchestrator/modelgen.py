@@ -229,9 +229,10 @@ def grasp_body_model(spec: GraspBodySpec) -> str:
     ``zTable`` (input) with penalty contact and regularised Coulomb friction on the bottom nodes;
     three rigid hemispherical fingertips whose centres follow the inputs ``c{f}{x,y,z}Ref`` through a
     critically damped filter. Each fingertip contacts the surface facets of its candidate set: per
-    facet the signed distance of the centre above the facet plane and the barycentric coordinates of
-    its projection; the facet-averaged penetration and normal (weights: inside the facet and
-    penetrating) feed the contact law of eq. 4 once per finger (a point contact, as in the paper),
+    facet the closest point to the sphere's centre (barycentric coordinates clamped to the facet, so
+    edges and vertices push too) and the penetration R - distance; a soft maximum over the facets
+    (weights (p/deltaRamp)^4) gives the penetration and normal that feed the contact law of eq. 4
+    once per finger (a point contact, as in the paper),
     with stick/slip friction (eqs. 9-10) in rate form on a tangential deformation state ``w{f}``.
     The finger's force is spread on the facet nodes by the same weights times the barycentric
     coordinates.
@@ -271,8 +272,7 @@ def grasp_body_model(spec: GraspBodySpec) -> str:
     P("  parameter Real ct(unit = \"N.s/m\", min = 0) = 1 \"Tangential stick damping (eq. 10)\";")
     P("  parameter Real tauRelax(unit = \"s\", min = 0) = 1e-3 \"Return of a slipping contact onto the slip limit\";")
     P("  parameter Real tauReset(unit = \"s\", min = 0) = 1e-3 \"Reset of the tangential deformation out of contact\";")
-    P("  parameter Real deltaRamp(unit = \"m\", min = 0) = 1e-4 \"Penetration over which a facet's weight rises from 0 to 1\";")
-    P("  parameter Real baryMargin(unit = \"1\", min = 0) = 0.1 \"Barycentric margin over which a facet's weight fades at its border\";")
+    P("  parameter Real deltaRamp(unit = \"m\", min = 0) = 1e-4 \"Scale of the facet weights (p/deltaRamp)^4 of the soft maximum\";")
     P("  parameter Real fCrit(unit = \"Hz\", min = 0) = 20 \"Cut-off of the filter smoothing the fingertip motion\";")
     P("  parameter Real vSlip(unit = \"m/s\", min = 0) = 1e-6 \"Sliding speed above which a contact at the friction limit counts as slipping\";")
     P("  // table")
@@ -362,14 +362,27 @@ def grasp_body_model(spec: GraspBodySpec) -> str:
             eq.append(f"  {q}l1 = (({d11})*({d20}) - ({d01})*({d21}))/{den};")
             eq.append(f"  {q}l2 = (({d00})*({d21}) - ({d01})*({d20}))/{den};")
             eq.append(f"  {q}l0 = 1 - {q}l1 - {q}l2;")
-            inside = f"min(1, max(0, 0.5 + min({q}l0, min({q}l1, {q}l2))/(2*baryMargin)))"
-            eq.append(f"  {q}w = noEvent({inside}*min(1, max(0, (R - {q}d)/deltaRamp)));")
+            # closest point of the facet to the centre: barycentric coordinates clamped to the facet
+            # (exact inside the facet and along its edges' normals; close to it near obtuse corners),
+            # so edges and vertices push as well as faces
+            lam = [f"max(0, {q}l{m})" for m in range(3)]
+            lsum = f"({' + '.join(lam)})"
+            for k, ax in enumerate(AXES):
+                P(f"  Real {q}r{ax}(unit = \"m\") \"centre minus closest point of facet {t}\";")
+                qk = " + ".join(f"{lam[m]}*{p(node, k)}" for m, node in enumerate((a_, b_, c_)))
+                eq.append(f"  {q}r{ax} = c{f}{ax} - ({qk})/{lsum};")
+            P(f"  Real {q}s \"1 when the centre is outside the facet plane, else -1\";")
+            P(f"  Real {q}p(unit = \"m\") \"penetration of fingertip {f + 1} through facet {t}\";")
+            eq.append(f"  {q}s = noEvent(if {q}d >= 0 then 1 else -1);")
+            dist = f"sqrt({q}rx^2 + {q}ry^2 + {q}rz^2)"
+            eq.append(f"  {q}p = R - {q}s*{dist};")
+            # soft maximum over the facets: weight (p/deltaRamp)^4 for a penetrating facet
+            eq.append(f"  {q}w = noEvent(if {q}p > 0 then ({q}p/deltaRamp)^4 else 0);")
             wsum.append(f"{q}w")
-            dsum.append(f"{q}w*(R - {q}d)")
-            lam = [f"min(1, max(0, {q}l{m}))" for m in range(3)]
+            dsum.append(f"{q}w*{q}p")
             for k in range(3):
-                nsum[k].append(f"{q}w*{q}n{AXES[k]}")
-                vsum[k].append(f"{q}w*(" + " + ".join(f"{lam[m]}*{v(node, k)}" for m, node in enumerate((a_, b_, c_))) + f")/({' + '.join(lam)})")
+                nsum[k].append(f"{q}w*{q}s*{q}r{AXES[k]}/max({dist}, 1e-12)")
+                vsum[k].append(f"{q}w*(" + " + ".join(f"{lam[m]}*{v(node, k)}" for m, node in enumerate((a_, b_, c_))) + f")/{lsum}")
         P(f"  Real {g}W \"sum of facet weights of contact {f + 1}\";")
         for ax in AXES:
             P(f"  output Real n{f}{ax} \"contact normal {f + 1}, outward from the object\";")
@@ -421,7 +434,7 @@ def grasp_body_model(spec: GraspBodySpec) -> str:
             eq.append(f"  f{f}{ax} = -(fn{f}*n{f}{ax} + tr{f}{ax}*{scale});")
         for t in facets:
             q = f"f{f}t{t}"
-            lam = [f"min(1, max(0, {q}l{m}))" for m in range(3)]
+            lam = [f"max(0, {q}l{m})" for m in range(3)]
             lsum = " + ".join(lam)
             for m, node in enumerate(int(x) for x in faces[t]):
                 for k, ax in enumerate(AXES):

@@ -1,0 +1,91 @@
+"""Grasp closing in co-simulation on the paper's cube: equilibrium, lift check, physical trends.
+
+Each closing takes about half a minute of wall time; runs are shared through module fixtures.
+"""
+
+import numpy as np
+import pytest
+
+from orchestrator.closing import G, ClosingOptions, body_fmu, close_grasp, paper_grasp
+
+OPTIONS = ClosingOptions(t_max=3.0)
+
+
+@pytest.fixture(scope="module")
+def cube():
+    mesh, contacts = paper_grasp("cube")
+    fmu = body_fmu(mesh, contacts, R=0.01)
+    return mesh, contacts, fmu
+
+
+@pytest.fixture(scope="module")
+def nominal(cube):
+    _mesh, contacts, fmu = cube
+    return close_grasp(fmu, contacts, {"rho": 50.0, "mu": 0.5}, OPTIONS)
+
+
+def test_committed_fmu_is_reused_without_a_build(cube):
+    _mesh, _contacts, fmu = cube
+    assert fmu.cached and fmu.codegen_s == 0 and fmu.compile_s == 0
+    assert fmu.path.parent.name == "fmus"
+
+
+def test_equilibrium_balances_fingers_table_and_gravity(cube, nominal):
+    _mesh, _contacts, fmu = cube
+    r = nominal
+    assert r.equilibrium, r.reason
+    assert 0 < r.equilibrium_time < OPTIONS.t_max
+    weight = 50.0 * fmu.mass_per_density * G
+    at = r.trace[r.trace.time <= r.equilibrium_time + 1e-12].iloc[-1]
+    net = np.sqrt(at.fNetx**2 + at.fNety**2 + at.fNetz**2)
+    assert net < OPTIONS.force_tol * weight
+    # the three finger forces, the table and gravity: summed here from their own outputs
+    total = np.array([sum(at[f"f{f}{ax}"] for f in range(3)) + at[f"fTable{ax}"] for ax in "xyz"])
+    total[2] -= at.mass * G
+    assert np.linalg.norm(total - np.array([at.fNetx, at.fNety, at.fNetz])) < 1e-6 * weight + 1e-9
+    assert np.all(r.thresholds > 0)
+    # the thresholds hold the weight with the safety factor, through friction
+    assert 0.5 * r.thresholds.sum() >= OPTIONS.safety * weight * 0.99
+    for f in range(3):  # inside the friction cone
+        assert r.tangential[f] <= 0.5 * r.thresholds[f] + 1e-9
+
+
+def test_no_finger_force_before_touch(nominal):
+    tr = nominal.trace
+    for f in range(3):
+        t_touch = nominal.touch_times[f]
+        assert t_touch is not None
+        before = tr[tr.time < t_touch - 1e-9]
+        assert (before[f"fn{f}"] == 0).all()
+        # the fingertip touched after travelling about the initial clearance (2 mm)
+        start = tr.iloc[0][[f"c{f}x", f"c{f}y", f"c{f}z"]].to_numpy(float)
+        at = tr[tr.time >= t_touch].iloc[0][[f"c{f}x", f"c{f}y", f"c{f}z"]].to_numpy(float)
+        assert np.linalg.norm(at - start) == pytest.approx(OPTIONS.approach_gap, abs=0.5e-3)
+
+
+def test_lift_check_holds_the_object(nominal):
+    assert nominal.stable, nominal.reason
+    assert nominal.lift_slip.max() < OPTIONS.slip_tol
+    assert (nominal.trace.phase == "lift").any()
+
+
+def test_heavier_object_needs_higher_thresholds(cube, nominal):
+    _mesh, contacts, fmu = cube
+    heavy = close_grasp(fmu, contacts, {"rho": 100.0, "mu": 0.5}, OPTIONS)
+    assert heavy.equilibrium, heavy.reason
+    assert heavy.thresholds.sum() > nominal.thresholds.sum()
+
+
+def test_more_friction_needs_no_higher_thresholds(cube, nominal):
+    _mesh, contacts, fmu = cube
+    grippy = close_grasp(fmu, contacts, {"rho": 50.0, "mu": 0.9}, OPTIONS)
+    assert grippy.equilibrium, grippy.reason
+    assert grippy.thresholds.sum() <= nominal.thresholds.sum() * 1.001
+
+
+def test_thresholds_do_not_depend_on_the_mass_scaling(cube, nominal):
+    """Numerical choice: inertia scaled x500 instead of x1000 gives the same static forces."""
+    _mesh, contacts, fmu = cube
+    other = close_grasp(fmu, contacts, {"rho": 50.0, "mu": 0.5, "massScale": 500.0}, OPTIONS)
+    assert other.equilibrium, other.reason
+    np.testing.assert_allclose(other.thresholds, nominal.thresholds, rtol=0.15)

@@ -1,0 +1,49 @@
+"""The mass-spring network of the tetrahedral meshes against linear elasticity (compression between
+two rigid frictionless plates, linearised network, exact sparse solve)."""
+
+import numpy as np
+import pytest
+
+from orchestrator.massspring import Network, calibrate_alpha, uniaxial_modulus
+from orchestrator.meshing import mesh_primitive
+
+E = 4.928e6
+
+
+def _network(mesh, axes=(0, 1, 2)):
+    return Network.from_tets(np.asarray(mesh.nodes)[:, list(axes)], np.asarray(mesh.tets))
+
+
+@pytest.fixture(scope="module")
+def cubes():
+    return {n: mesh_primitive("cube", {"edge": 0.08}, target_nodes=n) for n in (162, 400)}
+
+
+def test_effective_modulus_along_every_axis_within_15_percent(cubes):
+    """alpha is calibrated by compressing along z; compressing along x and y measures the network's
+    anisotropy (measured: within 4 %)."""
+    mesh = cubes[162]
+    alpha = calibrate_alpha(_network(mesh))
+    for axes in ((0, 1, 2), (1, 2, 0), (2, 0, 1)):  # even permutations keep tets positive
+        net = _network(mesh, axes)
+        E_eff, nu_eff = uniaxial_modulus(net, net.stiffness(E, alpha))
+        assert E_eff == pytest.approx(E, rel=0.15)
+        assert 0.15 < nu_eff < 0.35  # a central-spring network has nu near 1/4
+
+
+def test_calibration_transfers_across_resolution(cubes):
+    """alpha from the 162-node cube applied to a 400-node cube (measured: 6 % off)."""
+    alpha = calibrate_alpha(_network(cubes[162]))
+    net = _network(cubes[400])
+    E_eff, _ = uniaxial_modulus(net, net.stiffness(E, alpha))
+    assert E_eff == pytest.approx(E, rel=0.15)
+
+
+def test_network_forces_are_balanced_and_vanish_at_rest(cubes):
+    net = _network(cubes[162])
+    k = net.stiffness(E, 6.0)
+    assert np.abs(net.internal_forces(net.nodes, k, beta=1.0)).max() == 0
+    rng = np.random.default_rng(0)
+    x = net.nodes + 1e-3 * rng.standard_normal(net.nodes.shape)
+    f = net.internal_forces(x, k, beta=1.0)
+    np.testing.assert_allclose(f.sum(axis=0), 0, atol=1e-9 * np.abs(f).max())
