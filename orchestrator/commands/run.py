@@ -1,0 +1,59 @@
+"""`softgrasp run SCENARIO.yaml`: the whole pipeline of one scenario, written to results/<name>/.
+
+Stages: mesh -> synthesis (Algorithm 1) -> hand pregrasp (Algorithm 2) -> arm IK and approach
+trajectory -> closing co-simulation and lift check (see :mod:`orchestrator.pipeline`). Exit codes:
+0 done (stable or not: see summary.json), 1 no static equilibrium (the result directory holds the
+best state and the traces), 2 a user error (one line naming the file and the field; nothing written).
+"""
+
+from __future__ import annotations
+
+import sys
+import time
+
+
+def add_arguments(parser) -> None:
+    parser.add_argument("scenario", help="scenario YAML file (see scenarios/README.md)")
+    parser.add_argument("--out", metavar="DIR", help="results root (default: the scenario's outputs.dir, 'results'); "
+                        "the run writes DIR/<name>/")
+    parser.add_argument("--stop-after", choices=["synthesis", "pregrasp", "arm", "closing"],
+                        help="last stage to run (default: the scenario's stop_after, closing = everything)")
+    parser.add_argument("--quiet", action="store_true", help="no stage lines on stderr")
+
+
+def run(args) -> int:
+    from ..pipeline import run_scenario
+    from ..scenario import load_scenario
+
+    scn = load_scenario(args.scenario)
+    if args.stop_after:
+        scn = scn.model_copy(update={"stop_after": args.stop_after})
+    t0 = time.perf_counter()
+
+    def progress(stage):
+        if not args.quiet:
+            print(f"[{time.perf_counter() - t0:6.1f} s] {scn.name}: {stage}", file=sys.stderr, flush=True)
+
+    rep = run_scenario(scn, args.out, progress=progress)
+    s = rep.summary
+    syn = s["synthesis"]
+    print(f"{scn.name}: contacts {[[round(v, 1) for v in p] for p in syn['points_mm']]} mm, "
+          f"Q1 {syn['Q1']:.3f}, Q2 {syn['Q2_mm']:.3f} mm" + (f", epsilon {syn['epsilon']:.4f}" if syn['epsilon'] else ""))
+    if "pregrasp" in s:
+        print(f"pregrasp: q_M = {s['pregrasp']['q_M']}, joint errors "
+              f"{', '.join(f'{v:.2f}' for v in s['pregrasp']['joint_error_deg'])} deg")
+    if "arm" in s:
+        print(f"arm: joints {[round(v, 2) for v in s['arm']['joints_deg']]} deg, approach {s['arm']['duration_s']:.2f} s")
+    for w in s.get("warnings", []):
+        print(f"warning: {w}")
+    if "closing" in s:
+        c = s["closing"]
+        print(f"closing: thresholds {', '.join(f'{v:.3f}' for v in c['thresholds_N'])} N, "
+              + (f"equilibrium at {c['equilibrium_time_s']:.3f} s" if c["equilibrium"] else "NO equilibrium"))
+        print(f"lift check: {'stable' if c['stable'] else 'NOT stable'}: {c['reason']}")
+    print(f"wrote {rep.out_dir}/ ({', '.join(s['files'])}) in {s['timings_s']['total']:.1f} s")
+    if rep.status == "no_equilibrium":
+        print(f"softgrasp run: error: {scn.source}: simulation.end_time: the closing reached no static equilibrium "
+              f"within {scn.simulation.end_time:g} s; the best state and the traces are in {rep.out_dir}", file=sys.stderr)
+        return 1
+    return 0
