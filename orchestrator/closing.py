@@ -389,25 +389,28 @@ def _equilibrium(tr: pd.DataFrame, weight: float, radius: float, o: ClosingOptio
 PAPER_FMU_NAMES = {"sphere": "GraspBodySphere", "cube": "GraspBodyCube", "cylinder": "GraspBodyCylinder"}
 
 
-def paper_grasp(name: str, *, q1_max: float = 0.3) -> tuple[object, GraspContacts]:
-    """The paper's object ``name`` at the paper's resolution and its Algorithm-1 contacts
-    (paper criterion, with the table and normal constraints below)."""
-    from .meshing import paper_object
-    from .synthesis import synthesize
+def liftable_grasp(mesh, *, q1_max: float = 0.3) -> GraspContacts:
+    """Algorithm 1 (paper criterion) on the liftable surface points of ``mesh``, contacts at least
+    12 mm above the table and normals within 30 deg of the grasp plane."""
+    from .synthesis import SynthesisConstraints, synthesize
 
-    from .synthesis import SynthesisConstraints
-
-    mesh = paper_object(name)
     points, normals = mesh.surface_points(), mesh.surface_normals()
     idx = liftable_points(points, normals)
-    # contacts at least 12 mm above the table (a 10 mm fingertip must not reach under it), normals
-    # within 30 deg of the grasp plane (fingers push across the object, not along it)
     constraints = SynthesisConstraints(z_table=float(points[:, 2].min()), table_margin=0.012,
                                        max_normal_deviation=math.radians(30))
     syn = synthesize(points[idx], mesh.center_of_mass(), normals=normals[idx], q1_max=q1_max,
                      constraints=constraints)
     chosen = idx[list(syn.indices)]
-    return mesh, GraspContacts(points[chosen], normals[chosen])
+    return GraspContacts(points[chosen], normals[chosen])
+
+
+def paper_grasp(name: str, *, q1_max: float = 0.3) -> tuple[object, GraspContacts]:
+    """The paper's object ``name`` at the paper's resolution and its Algorithm-1 contacts
+    (paper criterion, with the table and normal constraints below)."""
+    from .meshing import paper_object
+
+    mesh = paper_object(name)
+    return mesh, liftable_grasp(mesh, q1_max=q1_max)
 
 
 def liftable_points(points: np.ndarray, normals: np.ndarray, max_tilt: float = math.radians(30)) -> np.ndarray:

@@ -89,3 +89,25 @@ def test_thresholds_do_not_depend_on_the_mass_scaling(cube, nominal):
     other = close_grasp(fmu, contacts, {"rho": 50.0, "mu": 0.5, "massScale": 500.0}, OPTIONS)
     assert other.equilibrium, other.reason
     np.testing.assert_allclose(other.thresholds, nominal.thresholds, rtol=0.15)
+
+
+def test_holding_capacity_against_hand_computed_cases():
+    from orchestrator.closing import holding_capacity
+
+    side = np.array([[1.0, 0, 0], [-1.0, 0, 0], [0, 1.0, 0]])
+    # two opposed horizontal contacts of 1 N, mu = 0.5: friction holds 2 * 0.5 * 1 N
+    assert holding_capacity(np.array([1.0, 1.0, 0.0]), side, 0.5) == pytest.approx(1.0, rel=1e-6)
+    # frictionless contacts hold nothing against gravity
+    assert holding_capacity(np.array([1.0, 1.0, 1.0]), side, 0.0) == pytest.approx(0.0, abs=1e-9)
+    # a contact on the top face pushes the object down by its normal force
+    top = np.array([[1.0, 0, 0], [-1.0, 0, 0], [0, 0, 1.0]])
+    assert holding_capacity(np.array([1.0, 1.0, 0.2]), top, 0.5) == pytest.approx(0.8, rel=1e-6)
+    # unbalanced horizontal forces cannot be held with too little friction
+    assert holding_capacity(np.array([1.0, 0.0, 0.0]), side, 0.5) == 0.0
+
+
+def test_liftable_points_keep_near_horizontal_normals():
+    from orchestrator.closing import liftable_points
+
+    normals = np.array([[1.0, 0, 0], [0, 0, 1.0], [0, np.cos(0.4), np.sin(0.4)], [0, np.cos(0.6), -np.sin(0.6)]])
+    assert liftable_points(np.zeros((4, 3)), normals).tolist() == [0, 2]
