@@ -43,7 +43,7 @@ import numpy as np
 from .errors import InputError
 from .scenario import STAGES, Scenario, inputs_hash, load_scenario, material_values
 
-__all__ = ["ObjectModel", "ArmPlan", "ClosingStage", "RunReport", "prepare_object", "synthesize_grasp",
+__all__ = ["ObjectModel", "Grasp", "ArmPlan", "ClosingStage", "RunReport", "prepare_object", "synthesize_grasp",
            "plan_hand", "plan_arm", "run_closing", "run_scenario", "run_file", "package_versions",
            "RESULT_FILES", "closing_options", "closing_parameters"]
 
@@ -117,18 +117,38 @@ def prepare_object(scn: Scenario) -> ObjectModel:
 
 # --------------------------------------------------------------------------------------- synthesis
 
-def synthesize_grasp(scn: Scenario, obj: ObjectModel):
-    """Algorithm 1 on the mesh's surface points -> :class:`orchestrator.synthesis.GraspSynthesis`."""
+@dataclass
+class Grasp:
+    """The synthesised grasp: ``synthesis`` (GraspSynthesis on the pre-selected points), ``indices`` into
+    the object's surface points (synthesis order), ``points`` (3, 3) m and ``normals`` (3, 3)."""
+
+    synthesis: object
+    indices: tuple[int, int, int]
+    points: np.ndarray
+    normals: np.ndarray
+    n_candidates: int
+
+
+def synthesize_grasp(scn: Scenario, obj: ObjectModel) -> Grasp:
+    """Algorithm 1 on the mesh's (pre-selected) surface points."""
     from .synthesis import SynthesisConstraints, Weights, synthesize
 
     s = scn.synthesis
     c = s.constraints
+    if c.max_normal_tilt is None:
+        sel = np.arange(len(obj.points))
+    else:
+        sel = np.flatnonzero(np.abs(obj.normals[:, 2]) <= math.sin(math.radians(c.max_normal_tilt)))
+        if len(sel) < 3:
+            raise _err(scn, f"only {len(sel)} surface points have normals within {c.max_normal_tilt:g} deg of "
+                       "horizontal", "synthesis.constraints.max_normal_tilt")
+    pts, nrm = obj.points[sel], obj.normals[sel]
     reach = None
     if c.hand_reach:
         from .kinematics.hand_pregrasp import reach_predicate
 
-        reach = reach_predicate(obj.points, obj.normals, tip_radius=scn.fingertip.radius * 1e-3,
-                                object_points=obj.points, coupled=scn.hand.coupled)
+        reach = reach_predicate(pts, nrm, tip_radius=scn.fingertip.radius * 1e-3, object_points=obj.points,
+                                coupled=scn.hand.coupled)
     cons = SynthesisConstraints(
         z_table=None if c.above_table is None else obj.table_z_obj,
         table_margin=0.0 if c.above_table is None else c.above_table * 1e-3,
@@ -136,10 +156,12 @@ def synthesize_grasp(scn: Scenario, obj: ObjectModel):
         max_normal_deviation=None if c.max_normal_deviation is None else math.radians(c.max_normal_deviation),
         reach=reach)
     try:
-        return synthesize(obj.points, obj.com, normals=obj.normals, q1_max=s.q1_max, criterion=s.criterion,
-                          weights=Weights(**s.weights.model_dump()), constraints=cons, mu=scn.material.mu)
+        syn = synthesize(pts, obj.com, normals=nrm, q1_max=s.q1_max, criterion=s.criterion,
+                         weights=Weights(**s.weights.model_dump()), constraints=cons, mu=scn.material.mu)
     except InputError as exc:
         raise _err(scn, f"no grasp: {exc}", "synthesis") from None
+    idx = tuple(int(sel[i]) for i in syn.indices)
+    return Grasp(syn, idx, obj.points[list(idx)], obj.normals[list(idx)], int(len(sel)))
 
 
 # ------------------------------------------------------------------------------------------ hand
@@ -148,9 +170,8 @@ def plan_hand(scn: Scenario, obj: ObjectModel, syn):
     """Algorithm 2 for the synthesis contacts -> HandPregrasp; unreachable: InputError."""
     from .kinematics.hand_pregrasp import solve_hand_pregrasp
 
-    idx = list(syn.indices)
     up = obj.base_T_obj.rotation.T @ obj.base_T_user.rotation[:, 2]
-    grasp = solve_hand_pregrasp(obj.points[idx], obj.normals[idx], tip_radius=scn.fingertip.radius * 1e-3,
+    grasp = solve_hand_pregrasp(syn.points, syn.normals, tip_radius=scn.fingertip.radius * 1e-3,
                                 object_points=obj.points, center=obj.com, up=up, coupled=scn.hand.coupled)
     if not grasp.ok:
         raise _err(scn, f"unreachable grasp: the hand cannot take the synthesised contacts ({grasp.reason}); "
@@ -221,8 +242,7 @@ def run_closing(scn: Scenario, obj: ObjectModel, syn, grasp, *, progress: Progre
     """Body FMU (committed, cached or built: ~90 s) and the closing co-simulation with the lift check."""
     from .closing import GraspContacts, body_fmu, close_grasp
 
-    idx = list(syn.indices)
-    contacts = GraspContacts(obj.points[idx], obj.normals[idx])
+    contacts = GraspContacts(syn.points, syn.normals)
     opts = closing_options(scn)
     R = scn.fingertip.radius * 1e-3
     t0 = time.perf_counter()
@@ -347,7 +367,8 @@ def run_scenario(scn: Scenario, out_root: str | Path | None = None, *, progress:
 
 
 def build_summary(scn, obj, syn, grasp, plan, clo, timings, status, stop) -> dict:
-    idx = [int(i) for i in syn.indices]
+    g, syn = syn, syn.synthesis
+    idx = list(g.indices)
     s: dict = {
         "scenario": scn.name,
         "status": status,
@@ -360,8 +381,8 @@ def build_summary(scn, obj, syn, grasp, plan, clo, timings, status, stop) -> dic
                    "mass_kg": obj.mass, "com_mm": (obj.com * 1e3).tolist(),
                    "pose_user": {"xyz_mm": list(scn.object.pose.xyz_mm), "zyz_deg": list(scn.object.pose.zyz_deg)},
                    "table_z_user_mm": float((obj.user_T_obj.translation[2] + obj.table_z_obj) * 1e3)},
-        "synthesis": {"indices": idx, "points_mm": (obj.points[idx] * 1e3).tolist(),
-                      "normals": obj.normals[idx].tolist(), "Q1": syn.q1, "Q2_mm": syn.q2 * 1e3,
+        "synthesis": {"indices": idx, "points_mm": (g.points * 1e3).tolist(),
+                      "normals": g.normals.tolist(), "candidate_points": g.n_candidates, "Q1": syn.q1, "Q2_mm": syn.q2 * 1e3,
                       "epsilon": None if syn.quality is None else _finite(syn.quality.epsilon),
                       "criterion": syn.criterion, "q1_max": syn.q1_max, "exact": bool(syn.exact),
                       "n_psi": syn.n_psi},
@@ -423,14 +444,15 @@ def build_summary(scn, obj, syn, grasp, plan, clo, timings, status, stop) -> dic
 
 # ------------------------------------------------------------------------------------------- plots
 
-def _plot_synthesis(path: Path, obj: ObjectModel, syn) -> None:
+def _plot_synthesis(path: Path, obj: ObjectModel, grasp: Grasp) -> None:
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
+    syn = grasp.synthesis
     p = obj.points * 1e3
-    t = syn.points * 1e3
+    t = grasp.points * 1e3
     fig = plt.figure(figsize=(6.4, 6.0))
     ax = fig.add_subplot(projection="3d")
     ax.scatter(*p.T, s=4, c="0.6", depthshade=False, label=f"surface points ({len(p)})")

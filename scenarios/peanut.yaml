@@ -1,0 +1,14 @@
+# A user mesh: the peanut-shaped foam part in meshes/peanut.stl (mm, 120 x 49 x 49 mm), turned
+# 30 deg about z on the table. Its body FMU is built on the first run (about 90 s) and cached.
+name: peanut
+description: non-primitive shape from an STL file, paper foam
+object:
+  mesh: meshes/peanut.stl
+  mesh_scale: 0.001      # the file is in mm
+  nodes: 200
+  pose: {xyz_mm: [650, 50, 24.4], zyz_deg: [30, 0, 0]}
+  density: 50 kg/m^3
+material:
+  E: 4.928 MPa
+  nu: 0.39
+  mu: 0.5

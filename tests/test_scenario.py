@@ -1,0 +1,140 @@
+"""Scenario files: schema, bundled scenarios, sweeps, and every user error of `softgrasp run` before any
+closing runs (each error: exit code 2, one line naming the file and the field, no result directory)."""
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from orchestrator.cli import main
+from orchestrator.scenario import (ScenarioError, expand, inputs_hash, load_scenario, load_scenarios,
+                                   reference_markdown, validate)
+
+REPO = Path(__file__).resolve().parent.parent
+SCENARIOS = REPO / "scenarios"
+
+CUBE = """\
+name: cube-test
+object:
+  shape: cube
+  dimensions: {edge: 80 mm}
+  nodes: 162
+"""
+
+
+def test_bundled_scenarios_validate():
+    names = {s.name for f in sorted(SCENARIOS.glob("*.yaml")) for s in load_scenarios(f)}
+    assert {"cube", "sphere", "cylinder", "peanut"} <= names
+    assert sum(n.startswith("cube-sweep--") for n in names) == 4
+    peanut = load_scenario(SCENARIOS / "peanut.yaml")
+    assert peanut.resolve(peanut.object.mesh).is_file() and peanut.object.shape is None
+
+
+def test_cube_scenario_is_the_paper_cube_with_the_paper_foam():
+    from orchestrator.closing import paper_grasp
+    from orchestrator.pipeline import prepare_object, synthesize_grasp
+
+    scn = load_scenario(SCENARIOS / "cube.yaml")
+    assert scn.material.E == pytest.approx(4.928e6) and scn.material.nu == 0.39
+    obj = prepare_object(scn)
+    grasp = synthesize_grasp(scn, obj)
+    mesh, contacts = paper_grasp("cube")
+    assert np.array_equal(obj.mesh.nodes, mesh.nodes)
+    assert np.array_equal(grasp.points, contacts.points)  # so the committed GraspBodyCube.fmu is reused
+
+
+def test_units_are_converted():
+    scn = validate({"name": "u", "object": {"shape": "cube", "dimensions": {"edge": "8 cm"}},
+                    "material": {"E": "4928 kPa"}, "fingertip": {"radius": 0.01 * 1000}, "simulation": {"step": "1 ms"}})
+    assert scn.object.dimensions.edge == pytest.approx(80.0)
+    assert scn.material.E == pytest.approx(4.928e6)
+    assert scn.simulation.step == pytest.approx(1e-3)
+
+
+def test_sweep_expands_to_named_runs():
+    doc = {"name": "s", "object": {"shape": "cube", "dimensions": {"edge": 80}},
+           "sweep": {"material.E": ["3 MPa", "5 MPa"], "object.nodes": [100, 162], "material.mu": [0.5]}}
+    runs = expand(doc)
+    assert [d["name"] for d, _ in runs] == ["s--E=3_MPa--nodes=100--mu=0.5", "s--E=3_MPa--nodes=162--mu=0.5",
+                                            "s--E=5_MPa--nodes=100--mu=0.5", "s--E=5_MPa--nodes=162--mu=0.5"]
+    scns = [validate(d) for d, _ in runs]
+    assert scns[3].material.E == pytest.approx(5e6) and scns[3].object.nodes == 162
+    assert len({inputs_hash(s) for s in scns}) == 4
+
+
+def test_inputs_hash_ignores_outputs_and_follows_files(tmp_path):
+    a = validate({"name": "h", "object": {"shape": "cube", "dimensions": {"edge": 80}}})
+    b = validate({"name": "h", "object": {"shape": "cube", "dimensions": {"edge": 80}}, "outputs": {"plots": False}})
+    c = validate({"name": "h", "object": {"shape": "cube", "dimensions": {"edge": 81}}})
+    assert inputs_hash(a) == inputs_hash(b) != inputs_hash(c)
+    stl = tmp_path / "m.stl"
+    stl.write_bytes((SCENARIOS / "meshes" / "peanut.stl").read_bytes())
+    doc = {"name": "m", "object": {"mesh": "m.stl"}}
+    h1 = inputs_hash(validate(doc, source=str(tmp_path / "x.yaml")))
+    stl.write_bytes(stl.read_bytes() + b"\n")
+    assert inputs_hash(validate(doc, source=str(tmp_path / "x.yaml"))) != h1
+
+
+def test_material_file_from_identify(tmp_path):
+    (tmp_path / "material.yaml").write_text("name: foam\nE_Pa: 3.5e6\nnu: 0.35\nbeta: 2.0\n")
+    from orchestrator.scenario import material_values
+
+    scn = validate({"name": "m", "object": {"shape": "cube", "dimensions": {"edge": 80}},
+                    "material": {"file": "material.yaml", "nu": 0.3}}, source=str(tmp_path / "s.yaml"))
+    assert material_values(scn) == {"E": 3.5e6, "nu": 0.3, "beta": 2.0}  # the scenario's own nu wins
+
+
+def test_reference_in_scenarios_readme_is_current():
+    text = (SCENARIOS / "README.md").read_text()
+    assert reference_markdown() in text, "regenerate: python -m orchestrator.scenario > scenarios/README.md"
+
+
+# ------------------------------------------------------------------------------------- error cases
+
+def _run_error(tmp_path, capsys, text: str | None, *, name="bad.yaml", extra=()):
+    path = tmp_path / name
+    if text is not None:
+        path.write_text(text)
+    out = tmp_path / "results"
+    code = main(["run", str(path), "--out", str(out), "--quiet", *extra])
+    err = capsys.readouterr().err.strip()
+    assert code == 2, err
+    assert len(err.splitlines()) == 1, err
+    assert str(path) in err
+    assert not out.exists() or not any(out.iterdir()), "no result directory on a user error"
+    return err
+
+
+@pytest.mark.parametrize("text, field, words", [
+    ("name: x\nobject: {shape: cube, dimensions: {edge: 80}\n", None, "invalid YAML at line"),
+    (CUBE + "materail:\n  E: 4 MPa\n", "materail", "did you mean 'material'"),
+    (CUBE + "material:\n  Young: 4 MPa\n", "material.Young", "unknown field"),
+    (CUBE + "material:\n  nu: 0.5\n", "material.nu", "less than 0.5"),
+    (CUBE + "material:\n  E: 4.9 mm\n", "material.E", "does not convert to 'Pa'"),
+    (CUBE + "material:\n  mu: lots\n", "material.mu", "valid number"),
+    (CUBE.replace("edge: 80 mm", "edge: -80 mm"), "object.dimensions.edge", "greater than 0"),
+    ("name: x\nobject:\n  mesh: meshes/nothing.stl\n", "object.mesh", "mesh file not found"),
+    (CUBE + "simulation:\n  solver: ME\n", "simulation.solver", "'CS'"),
+])
+def test_user_errors(tmp_path, capsys, text, field, words):
+    err = _run_error(tmp_path, capsys, text)
+    assert words in err
+    if field:
+        assert f": {field}: " in err
+
+
+def test_missing_scenario_file(tmp_path, capsys):
+    assert "scenario file not found" in _run_error(tmp_path, capsys, None, name="nope.yaml")
+
+
+def test_unreachable_grasp_is_reported_before_the_closing(tmp_path, capsys):
+    text = CUBE + "  pose: {xyz_mm: [3000, 0, 40], zyz_deg: [0, 0, 0]}\n"
+    err = _run_error(tmp_path, capsys, text)
+    assert "object.pose" in err and "unreachable grasp" in err
+
+
+def test_sweep_error_names_the_value(tmp_path):
+    path = tmp_path / "s.yaml"
+    path.write_text(CUBE + "sweep:\n  material.nu: [0.3, 0.7]\n")
+    with pytest.raises(ScenarioError, match=r"material\.nu.*less than 0\.5.*sweep value"):
+        load_scenarios(path)
