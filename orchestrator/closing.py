@@ -463,3 +463,60 @@ def build_paper_body(name: str, out_dir: Path = FMU_DIR, *, R: float = 0.01) -> 
     """Build the grasp-body FMU of a paper object (committed in fmus/) for its Algorithm-1 grasp."""
     mesh, contacts = paper_grasp(name)
     return body_fmu(mesh, contacts, R=R, out=Path(out_dir) / f"{PAPER_FMU_NAMES[name]}.fmu")
+
+
+# ----------------------------------------------------------------------------- outputs
+
+def plot_force_history(result: ClosingResult, path: Path) -> None:
+    """Finger force norms over time with the thresholds dashed (the paper's Figure 13)."""
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    tr = result.trace
+    fig, ax = plt.subplots(figsize=(7, 4))
+    for f in range(3):
+        norm = np.sqrt(sum(tr[f"f{f}{ax_}"] ** 2 for ax_ in "xyz"))
+        line, = ax.plot(tr.time, norm, label=f"finger {f + 1}")
+        ax.axhline(np.hypot(result.thresholds[f], result.tangential[f]), ls="--", color=line.get_color(), lw=1)
+    if result.equilibrium_time is not None:
+        ax.axvline(result.equilibrium_time, color="k", lw=0.8, ls=":", label="equilibrium; lift check after")
+    ax.set_xlabel("numerical time [s] (inertia scaled)")
+    ax.set_ylabel("contact force norm [N]")
+    ax.set_title("Grasp closing: finger forces (dashed: thresholds)")
+    ax.grid(alpha=0.3)
+    ax.legend()
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+
+
+def plot_force_penetration(result: ClosingResult, path: Path) -> None:
+    """Normal force against penetration for each finger, during the closing."""
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    tr = result.trace[result.trace.phase == "close"] if "phase" in result.trace else result.trace
+    fig, ax = plt.subplots(figsize=(6, 4))
+    for f in range(3):
+        ax.plot(tr[f"delta{f}"] * 1e3, tr[f"fn{f}"], label=f"finger {f + 1}")
+    ax.set_xlabel("penetration [mm]")
+    ax.set_ylabel("normal force [N]")
+    ax.set_title("Force vs penetration per finger")
+    ax.grid(alpha=0.3)
+    ax.legend()
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+
+
+def write_closing_outputs(result: ClosingResult, directory: Path) -> list[Path]:
+    """Trace (CSV + Parquet) and the two plots into ``directory``."""
+    from .cosim import write_trace
+
+    directory = Path(directory)
+    files = write_trace(result.trace, directory, "closing_trace")
+    plot_force_history(result, directory / "closing_forces.png")
+    plot_force_penetration(result, directory / "closing_force_penetration.png")
+    return files + [directory / "closing_forces.png", directory / "closing_force_penetration.png"]
