@@ -490,16 +490,21 @@ def _plot_closing(path: Path, clo: ClosingStage, grasp) -> None:
         ax1.axvline(clo.result.equilibrium_time, c="k", ls="--", lw=1, label="static equilibrium")
     ax1.set_xlabel("numerical time (s)"); ax1.set_ylabel("normal force (N)"); ax1.grid(alpha=0.3)
     ax1.set_title("Closing: finger forces (Figure 13)"); ax1.legend(fontsize=8)
-    if "comz" in tr:
-        ax2.plot(tr.time, (tr.comz - tr.comz.iloc[0]) * 1e3, label="COM z - start (mm)")
-    for f in range(3):
+    for ax_name in "xyz":
+        if f"com{ax_name}" in tr:
+            col = tr[f"com{ax_name}"]
+            ax2.plot(tr.time, (col - col.iloc[0]) * 1e3, label=f"COM {ax_name} - start")
+    lo = ax2.get_ylim()[0]
+    for f in range(3):  # slipping intervals as ticks under the curves
         if f"slipping{f}" in tr:
-            ax2.plot(tr.time, tr[f"slipping{f}"], lw=0.8, label=f"slipping {f + 1}")
+            t_slip = tr.time[tr[f"slipping{f}"] > 0.5]
+            ax2.plot(t_slip, np.full(len(t_slip), lo - 0.05 * (f + 1)), "|", ms=4, label=f"contact {f + 1} slipping")
     lift = tr.time[tr.phase == "lift"] if "phase" in tr else []
     if len(lift):
-        ax2.axvspan(lift.iloc[0], lift.iloc[-1], color="tab:orange", alpha=0.15, label="lift check")
+        ax2.axvspan(lift.iloc[0], lift.iloc[-1], color="tab:orange", alpha=0.15, label="lift check (table lowered)")
+    ax2.set_ylabel("mm")
     ax2.set_xlabel("numerical time (s)"); ax2.grid(alpha=0.3); ax2.legend(fontsize=8)
-    ax2.set_title("stable" if clo.result.stable else "NOT stable")
+    ax2.set_title("Object motion; lift check: " + ("stable" if clo.result.stable else "NOT stable"))
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)

@@ -138,3 +138,13 @@ def test_sweep_error_names_the_value(tmp_path):
     path.write_text(CUBE + "sweep:\n  material.nu: [0.3, 0.7]\n")
     with pytest.raises(ScenarioError, match=r"material\.nu.*less than 0\.5.*sweep value"):
         load_scenarios(path)
+
+
+def test_run_refuses_a_sweep_file(tmp_path, capsys):
+    err = _run_error(tmp_path, capsys, CUBE + "sweep:\n  material.mu: [0.3, 0.5]\n")
+    assert ": sweep: " in err and "softgrasp batch" in err
+
+
+def test_rotated_object_is_refused(tmp_path, capsys):
+    err = _run_error(tmp_path, capsys, CUBE + "  pose: {xyz_mm: [700, 0, 40], zyz_deg: [0, 30, 0]}\n")
+    assert "object" in err and "B must be 0" in err
