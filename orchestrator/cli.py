@@ -18,6 +18,7 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "pregrasp": ("orchestrator.commands.pregrasp", "hand pregrasp (Algorithm 2), arm IK and approach trajectory for 3 contacts"),
     "run": ("orchestrator.commands.run", "the whole pipeline of one scenario YAML (synthesis, pregrasp, arm, closing, lift check) into results/<name>/"),
     "identify": ("orchestrator.commands.identify", "fit the foam's E and beta to compression tests (CSV/Excel) with the CompressionTest FMU in the loop"),
+    "execute": ("orchestrator.commands.execute", "emulated execution: force-controlled closing to the planned thresholds, lift, carry, set down; robustness to E, mu, mass"),
     "batch": ("orchestrator.commands.batch", "many scenarios (files, dirs, globs; sweeps) in parallel, resumable, with a summary table"),
 }
 

@@ -1,0 +1,66 @@
+"""`softgrasp execute`: plan the closing on a paper object, then emulate its execution (force-controlled
+closing to the thresholds, lift, carry, set down) against the body FMU, optionally with a perturbed
+plant and the robustness table. See :mod:`orchestrator.execution`."""
+
+from __future__ import annotations
+
+import json
+import time
+from pathlib import Path
+
+
+def add_arguments(parser) -> None:
+    parser.add_argument("--object", choices=["cube", "sphere", "cylinder"], default="cube", help="paper object (default cube)")
+    parser.add_argument("--rho", type=float, default=50.0, help="planning density [kg/m3] (default 50)")
+    parser.add_argument("--mu", type=float, default=0.5, help="planning friction coefficient (default 0.5)")
+    parser.add_argument("--E-MPa", type=float, default=4.928, dest="E_MPa", help="planning Young's modulus [MPa]")
+    parser.add_argument("--plant-E", type=float, default=1.0, metavar="FACTOR", help="plant E / planning E (default 1)")
+    parser.add_argument("--plant-mu", type=float, default=1.0, metavar="FACTOR", help="plant mu / planning mu (default 1)")
+    parser.add_argument("--plant-mass", type=float, default=1.0, metavar="FACTOR", help="plant rho / planning rho (default 1)")
+    parser.add_argument("--scale", type=float, default=1.0, help="thresholds x this factor (default 1)")
+    parser.add_argument("--rate", type=float, default=200.0, help="controller rate [Hz, FMU clock] (default 200)")
+    parser.add_argument("--a-peak", type=float, default=2.0, help="physical peak acceleration of the carry [m/s2] (default 2)")
+    parser.add_argument("--seed", type=int, default=0, help="sensor-noise seed (default 0)")
+    parser.add_argument("--robustness", action="store_true", help="also run E, mu, mass +-20 %% (7 executions, ~3 min each on 2 shared cores)")
+    parser.add_argument("--out", type=Path, default=Path("results") / "execution", help="output folder (default results/execution)")
+
+
+def run(args) -> int:
+    from ..closing import ClosingOptions, body_fmu, close_grasp, paper_grasp
+    from ..errors import InputError
+    from ..execution import (CarryPath, DesignSpec, SensorModel, design_controller, execute, perturbed, robustness,
+                             write_execution_outputs, write_robustness)
+
+    for name in ("rho", "mu", "E_MPa", "plant_E", "plant_mu", "plant_mass", "scale", "rate", "a_peak"):
+        if getattr(args, name) <= 0:
+            raise InputError(f"must be > 0, got {getattr(args, name)}", field="--" + name.replace("_", "-"))
+    t0 = time.perf_counter()
+    mesh, contacts = paper_grasp(args.object)
+    fmu = body_fmu(mesh, contacts, R=0.01)
+    planning = {"E": args.E_MPa * 1e6, "rho": args.rho, "mu": args.mu}
+    plan = close_grasp(fmu, contacts, planning, ClosingOptions(t_max=3.0))
+    if not plan.equilibrium:
+        print(f"planning closing failed: {plan.reason}")
+        return 1
+    thresholds = plan.thresholds * args.scale
+    spec = DesignSpec(rate=args.rate)
+    sensor = SensorModel(seed=args.seed)
+    design = design_controller(thresholds, planning, sensor=sensor, spec=spec)
+    path = CarryPath(a_peak=args.a_peak)
+    plant = perturbed(planning, {"E": args.plant_E, "mu": args.plant_mu, "rho": args.plant_mass})
+    res = execute(fmu, contacts, thresholds, planning, plant, design=design, path=path)
+    files = write_execution_outputs(res, args.out)
+    n = design.nominal
+    print(f"thresholds {', '.join(f'{x:.3f}' for x in thresholds)} N; PI at {design.rate:g} Hz: GM {n['gain_margin_db']:.1f} dB, "
+          f"PM {n['phase_margin_deg']:.0f} deg, crossover {n['crossover_hz']:.2f} Hz, settling {n['settling_time_s']:.3f} s")
+    print(("SUCCESS: " if res.success else "FAILED: ") + res.reason)
+    if args.robustness:
+        table, _ = robustness(fmu, contacts, thresholds, planning, design=design, path=path)
+        files += write_robustness(table, args.out)
+        print(table[["case", "success", "settle_err_max_pct", "carry_dev_max_pct", "object_slip_mm", "finger_slip_max_mm"]].to_string(index=False))
+    (Path(args.out) / "execute_summary.json").write_text(json.dumps(
+        {"object": args.object, "planning": planning, "plant": plant, "thresholds_N": thresholds.tolist(),
+         "success": res.success, "reason": res.reason, "wall_s": time.perf_counter() - t0,
+         "files": [str(f) for f in files]}, indent=2))
+    print(f"wrote {args.out} ({time.perf_counter() - t0:.0f} s)")
+    return 0 if res.success else 1

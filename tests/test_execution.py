@@ -1,0 +1,155 @@
+"""Emulated execution (issue 8) on the paper's cube: controller design, force-controlled closing to the
+planned thresholds, lift and carry, and a plant with friction halved.
+
+FMU runs (one planning closing, two executions; about a minute of wall time each on 2 shared cores)
+are shared through module fixtures.
+"""
+
+import numpy as np
+import pytest
+
+from orchestrator.closing import ClosingOptions, body_fmu, close_grasp, paper_grasp
+from orchestrator.errors import InputError
+from orchestrator.execution import (DesignSpec, ExecutionOptions, contact_stiffness, design_controller,
+                                    design_step_response, execute, perturbed)
+
+PLANNING = {"rho": 50.0, "mu": 0.5}
+
+
+@pytest.fixture(scope="module")
+def cube():
+    mesh, contacts = paper_grasp("cube")
+    return contacts, body_fmu(mesh, contacts, R=0.01)
+
+
+@pytest.fixture(scope="module")
+def plan(cube):
+    contacts, fmu = cube
+    res = close_grasp(fmu, contacts, PLANNING, ClosingOptions(t_max=3.0))
+    assert res.equilibrium, res.reason
+    return res.thresholds
+
+
+@pytest.fixture(scope="module")
+def design(plan):
+    return design_controller(plan, PLANNING)
+
+
+@pytest.fixture(scope="module")
+def nominal(cube, plan, design):
+    contacts, fmu = cube
+    return execute(fmu, contacts, plan, PLANNING, design=design)
+
+
+@pytest.fixture(scope="module")
+def half_friction(cube, plan, design):
+    contacts, fmu = cube
+    return execute(fmu, contacts, plan, PLANNING, perturbed(PLANNING, {"mu": 0.5}), design=design)
+
+
+# ----------------------------------------------------------------------------- design (no FMU)
+
+THRESHOLDS = np.array([0.64, 0.42, 0.62])
+
+
+def test_contact_stiffness_is_the_tangent_of_eq4():
+    E, nu, R = 4.928e6, 0.39, 0.01
+    k = contact_stiffness(THRESHOLDS, E, nu, R)
+    psi = 1 / ((1 - 0.3 ** 2) / 210e9 + (1 - nu ** 2) / E)
+    K = 2 * psi * np.sqrt(R)
+    d = (THRESHOLDS / K) ** (2 / 3)
+    h = 1e-9
+    np.testing.assert_allclose(k, (K * (d + h) ** 1.5 - K * (d - h) ** 1.5) / (2 * h), rtol=1e-5)
+
+
+def test_designed_loop_is_stable_with_margins_above_the_minimums():
+    spec = DesignSpec()
+    d = design_controller(THRESHOLDS, spec=spec)
+    n = d.nominal
+    assert n["stable"] and n["max_pole_radius"] < 1
+    assert n["gain_margin_db"] >= spec.min_gm_db
+    assert n["phase_margin_deg"] >= spec.min_pm_deg
+    assert 0 < n["crossover_hz"] <= spec.max_crossover_hz
+    for name, b in d.bounds.items():  # stiffness bounds: no series compliance and E + 20 %, E - 20 %
+        assert b["stable"], name
+        assert b["gain_margin_db"] >= spec.bound_gm_db, name
+        assert b["phase_margin_deg"] >= spec.bound_pm_deg, name
+    assert d.ok()
+    # gains are per finger, normalised by the stiffness at each threshold
+    np.testing.assert_allclose(d.ki * d.k_design, d.normalised["ki_times_k_per_s"], rtol=1e-12)
+    assert np.all(d.ki > 0) and np.all(d.kp >= 0)
+    # python-control's own margins of the same loop agree
+    import control as ct
+
+    from orchestrator.execution import _loop
+    L = _loop(1.0, d.normalised["kp_times_k"], d.normalised["ki_times_k_per_s"], d.drive, d.sensor, d.Ts)
+    gm, pm, _wg, _wc = ct.margin(L)
+    assert 20 * np.log10(gm) == pytest.approx(n["gain_margin_db"], abs=0.5)
+    assert pm == pytest.approx(n["phase_margin_deg"], abs=1.0)
+
+
+def test_step_response_meets_the_reported_settling_time():
+    d = design_controller(THRESHOLDS)
+    ts = d.nominal["settling_time_s"]
+    assert 0 < ts < 1.0
+    t, y = design_step_response(d, t_end=10 * ts)
+    after = y[t >= ts + 1e-9]
+    assert np.all(np.abs(after - 1) <= 0.02 + 1e-9)
+    assert abs(y[-1] - 1) < 1e-3              # integral action: no steady-state error
+    assert y.max() - 1 <= d.nominal["overshoot_pct"] / 100 + 1e-9
+
+
+def test_bad_thresholds_are_refused():
+    with pytest.raises(InputError, match="thresholds"):
+        design_controller([0.5, -0.1, 0.5])
+
+
+# ----------------------------------------------------------------------------- execution (FMU)
+
+def test_nominal_forces_settle_at_the_thresholds_and_the_object_is_carried(nominal, plan):
+    r = nominal
+    assert r.success, r.reason
+    c = r.checks
+    opts = ExecutionOptions()
+    assert np.all(np.abs(c["settle_error_rel"]) < 0.05)
+    # the true forces of the trace at the end of force control, within 5 % of the thresholds
+    tr = r.trace
+    last = tr[tr.phase == "force"].iloc[-int(opts.settle_window / opts.dt):]
+    for f in range(3):
+        assert np.all(np.abs(last[f"fn{f}"] - plan[f]) < 0.05 * plan[f])
+    assert c["object_slip_max_mm"] < opts.drop_tol * 1e3
+    assert max(c["finger_slip_mm"]) < opts.slip_tol * 1e3
+    assert max(c["carry_force_dev_rel"]) < opts.carry_band
+    assert not c["dropped"]
+    # the table was left behind: no table force while in the air
+    assert c["table_force_in_air_N"] < 0.05 * c["weight_N"]
+    # the trace has reference, measured and true forces and the object slip
+    for col in ("ref0", "meas1", "fn2", "object_slip", "phase"):
+        assert col in tr
+    assert set(tr.phase) >= {"approach", "force", "carry", "release"}
+
+
+def test_half_friction_drops_or_slips_and_the_report_says_so(half_friction):
+    r = half_friction
+    assert not r.success
+    assert "slip" in r.reason or "drop" in r.reason, r.reason
+    assert r.plant["mu"] == pytest.approx(0.25)
+
+
+def test_execution_outputs(nominal, tmp_path):
+    from orchestrator.execution import write_execution_outputs
+
+    files = write_execution_outputs(nominal, tmp_path)
+    for f in files:
+        assert f.exists() and f.stat().st_size > 0
+    import json
+    rep = json.loads((tmp_path / "execution_report.json").read_text())
+    assert rep["summary"]["success"] is True
+    assert rep["controller"]["meets_minimums"] is True
+
+
+def test_cli_refuses_bad_arguments(capsys):
+    from orchestrator.cli import main
+
+    assert main(["execute", "--mu", "-1"]) == 2
+    assert "--mu" in capsys.readouterr().err
