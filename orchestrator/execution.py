@@ -65,7 +65,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from .closing import G, BodyFMU, ClosingOptions, GraspContacts, _outputs
+from .closing import G, BodyFMU, GraspContacts
 from .cosim import CoSimulation, FMUModel, write_trace
 from .errors import InputError
 
@@ -75,6 +75,13 @@ DEFAULT_MATERIAL = {"E": 4.928e6, "nu": 0.39, "R": 0.01, "E1": 210e9, "nu1": 0.3
 
 
 # ----------------------------------------------------------------------------- models and options
+
+def _outputs(model: FMUModel) -> list[str]:
+    names = [f"{c}{f}" for f in range(3) for c in ("fn", "ft", "delta", "slipping", "slipRate")]
+    names += [f"{c}{f}{ax}" for c in ("c", "f", "n") for f in range(3) for ax in "xyz"]
+    names += [f"{c}{ax}" for c in ("com", "vcom", "fNet", "fTable") for ax in "xyz"] + ["kineticEnergy", "mass"]
+    return [n for n in names if n in model.variables]
+
 
 @dataclass(frozen=True)
 class DriveModel:
@@ -88,8 +95,8 @@ class DriveModel:
 class SensorModel:
     """Finger force sensor (strain gauges): measured = lag(fn) + bias + noise."""
 
-    noise: float = 0.005       # N, standard deviation of white noise per controller sample
-    bias: float = 0.01         # N, constant offset, same sign on every finger (fingers under-squeeze by it)
+    noise: float = 0.002       # N, standard deviation of white noise per controller sample
+    bias: float = 0.003        # N, constant offset, same sign on every finger (fingers under-squeeze by it)
     tau: float = 0.01          # s, first-order lag
     seed: int = 0              # RNG seed of the noise
 
@@ -134,6 +141,11 @@ class ExecutionOptions:
     drop_tol: float = 2e-3           # m, COM displacement relative to the fingertip centroid
     release_time: float = 0.1        # s, force reference to 0 and fingers back by 1 mm
     max_advance: float = 0.01        # m, anti-windup clamp of the commanded advance past the contact
+    approach_gap: float = 2e-3       # m, clearance between fingertip and surface at the approach start
+    # FMU numerics (relaxation damping, as the closing's; they shape transients only)
+    gamma: float = 2000.0            # N s / m^2, contact damping constant of eq. 8
+    ct: float = 300.0                # N s / m, tangential stick damping of eq. 10
+    cTable: float = 300.0            # N s / m per node, table damping
 
 
 # ----------------------------------------------------------------------------- controller design
@@ -331,8 +343,8 @@ def _path_offset(t: float, segs: list[tuple[float, float, np.ndarray, np.ndarray
 
 def execute(fmu: BodyFMU, contacts: GraspContacts, thresholds, planning: dict | None = None, plant: dict | None = None, *,
             design: ControllerDesign | None = None, drive: DriveModel = DriveModel(), sensor: SensorModel = SensorModel(),
-            spec: DesignSpec = DesignSpec(), path: CarryPath = CarryPath(), options: ExecutionOptions = ExecutionOptions(),
-            numerics: ClosingOptions = ClosingOptions()) -> ExecutionResult:
+            spec: DesignSpec = DesignSpec(), path: CarryPath = CarryPath(), options: ExecutionOptions = ExecutionOptions()
+            ) -> ExecutionResult:
     """Emulate the execution of a plan (module doc).
 
     ``thresholds`` (3,) N: the planned per-finger forces (e.g. ``close_grasp(...).thresholds``);
@@ -353,8 +365,8 @@ def execute(fmu: BodyFMU, contacts: GraspContacts, thresholds, planning: dict | 
     massScale = float(fmu_params.get("massScale", model.variables["massScale"].start or 1000.0))
     shift = np.array([0.0, 0.0, fmu.z_shift])
     normals = np.asarray(contacts.normals, float)
-    starts = contacts.points + shift + (R + numerics.approach_gap) * normals
-    params = {"gamma": numerics.gamma, "ct": numerics.ct, "cTable": numerics.cTable, **fmu_params, "fCrit": drive.f_filter}
+    starts = contacts.points + shift + (R + o.approach_gap) * normals
+    params = {"gamma": o.gamma, "ct": o.ct, "cTable": o.cTable, **fmu_params, "fCrit": drive.f_filter}
     for f in range(3):
         for k, ax in enumerate("xyz"):
             params[f"c{f}{ax}0"] = float(starts[f][k])
@@ -363,7 +375,7 @@ def execute(fmu: BodyFMU, contacts: GraspContacts, thresholds, planning: dict | 
     Ts = n_ctrl * o.dt
     a_drive = math.exp(-o.dt / drive.tau)
     a_sens = math.exp(-o.dt / sensor.tau)
-    gap = numerics.approach_gap
+    gap = o.approach_gap
     mass = float(plant["rho"]) * fmu.mass_per_density
     weight = mass * G
 
@@ -572,6 +584,26 @@ def robustness(fmu: BodyFMU, contacts: GraspContacts, thresholds, planning: dict
         results[name] = res
         rows.append(outcome_row(name, res, scale=scale, **{k: planning[k] * v for k, v in factors.items()}))
     return pd.DataFrame(rows), results
+
+
+WORST_CASES = {"mu -20%": {"mu": 0.8}, "mass +20%": {"rho": 1.2}, "mu -20% & mass +20%": {"mu": 0.8, "rho": 1.2}}
+
+
+def threshold_margin(fmu: BodyFMU, contacts: GraspContacts, thresholds, planning: dict | None = None,
+                     scales=(0.5, 0.75, 1.0, 1.25, 1.5), cases: dict | None = None, **kwargs) -> tuple[float | None, pd.DataFrame]:
+    """Smallest threshold scale (from ``scales``, ascending) at which every case of ``cases`` (default
+    the binding perturbations: friction down, mass up, both) succeeds; scales below it are run until a
+    failure is found. Returns (scale or None, table of every run)."""
+    cases = cases or WORST_CASES
+    tables = []
+    best = None
+    for scale in sorted(scales):
+        table, _ = robustness(fmu, contacts, thresholds, planning, cases=cases, scale=scale, **kwargs)
+        tables.append(table)
+        if table.success.all():
+            best = scale
+            break
+    return best, pd.concat(tables, ignore_index=True)
 
 
 def capacity_margin(thresholds, normals, mu: float, weight: float, load_factor: float) -> float:

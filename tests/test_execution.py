@@ -1,14 +1,14 @@
 """Emulated execution (issue 8) on the paper's cube: controller design, force-controlled closing to the
 planned thresholds, lift and carry, and a plant with friction halved.
 
-FMU runs (one planning closing, two executions; about a minute of wall time each on 2 shared cores)
+FMU runs (two executions, 20-60 s of wall time each on 2 shared cores)
 are shared through module fixtures.
 """
 
 import numpy as np
 import pytest
 
-from orchestrator.closing import ClosingOptions, body_fmu, close_grasp, paper_grasp
+from orchestrator.closing import body_fmu, paper_grasp
 from orchestrator.errors import InputError
 from orchestrator.execution import (DesignSpec, ExecutionOptions, contact_stiffness, design_controller,
                                     design_step_response, execute, perturbed)
@@ -22,12 +22,15 @@ def cube():
     return contacts, body_fmu(mesh, contacts, R=0.01)
 
 
+#: the plan: close_grasp's thresholds for this cube grasp and PLANNING (closing of commit 9617d31, whose
+#: lift check holds the object). Recorded rather than recomputed, so these tests check the execution
+#: and not the closing (tests/test_closing.py does); `softgrasp execute` recomputes them.
+PLANNED_CUBE = np.array([0.6364381, 0.42002675, 0.62417466])
+
+
 @pytest.fixture(scope="module")
-def plan(cube):
-    contacts, fmu = cube
-    res = close_grasp(fmu, contacts, PLANNING, ClosingOptions(t_max=3.0))
-    assert res.equilibrium, res.reason
-    return res.thresholds
+def plan():
+    return PLANNED_CUBE.copy()
 
 
 @pytest.fixture(scope="module")

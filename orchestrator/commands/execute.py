@@ -17,18 +17,25 @@ def add_arguments(parser) -> None:
     parser.add_argument("--plant-E", type=float, default=1.0, metavar="FACTOR", help="plant E / planning E (default 1)")
     parser.add_argument("--plant-mu", type=float, default=1.0, metavar="FACTOR", help="plant mu / planning mu (default 1)")
     parser.add_argument("--plant-mass", type=float, default=1.0, metavar="FACTOR", help="plant rho / planning rho (default 1)")
+    parser.add_argument("--thresholds", type=float, nargs=3, metavar="N", help="planned per-finger thresholds [N] "
+                        "(default: computed by the closing co-simulation on the planning model)")
     parser.add_argument("--scale", type=float, default=1.0, help="thresholds x this factor (default 1)")
     parser.add_argument("--rate", type=float, default=200.0, help="controller rate [Hz, FMU clock] (default 200)")
     parser.add_argument("--a-peak", type=float, default=2.0, help="physical peak acceleration of the carry [m/s2] (default 2)")
     parser.add_argument("--seed", type=int, default=0, help="sensor-noise seed (default 0)")
     parser.add_argument("--robustness", action="store_true", help="also run E, mu, mass +-20 %% (7 executions, ~3 min each on 2 shared cores)")
+    parser.add_argument("--margin", action="store_true", help="also search the smallest threshold scale that survives "
+                        "mu -20 %%, mass +20 %% and both (3 executions per scale)")
+    parser.add_argument("--scales", type=float, nargs="+", default=[0.5, 0.75, 1.0, 1.25, 1.5], help="scales tried by --margin")
     parser.add_argument("--out", type=Path, default=Path("results") / "execution", help="output folder (default results/execution)")
 
 
 def run(args) -> int:
     from ..closing import ClosingOptions, body_fmu, close_grasp, paper_grasp
+    import numpy as np
+
     from ..errors import InputError
-    from ..execution import (CarryPath, DesignSpec, SensorModel, design_controller, execute, perturbed, robustness,
+    from ..execution import (WORST_CASES, CarryPath, threshold_margin, DesignSpec, SensorModel, design_controller, execute, perturbed, robustness,
                              write_execution_outputs, write_robustness)
 
     for name in ("rho", "mu", "E_MPa", "plant_E", "plant_mu", "plant_mass", "scale", "rate", "a_peak"):
@@ -38,11 +45,16 @@ def run(args) -> int:
     mesh, contacts = paper_grasp(args.object)
     fmu = body_fmu(mesh, contacts, R=0.01)
     planning = {"E": args.E_MPa * 1e6, "rho": args.rho, "mu": args.mu}
-    plan = close_grasp(fmu, contacts, planning, ClosingOptions(t_max=3.0))
-    if not plan.equilibrium:
-        print(f"planning closing failed: {plan.reason}")
-        return 1
-    thresholds = plan.thresholds * args.scale
+    if args.thresholds:
+        if min(args.thresholds) <= 0:
+            raise InputError(f"must be > 0, got {args.thresholds}", field="--thresholds")
+        thresholds = np.array(args.thresholds) * args.scale
+    else:
+        plan = close_grasp(fmu, contacts, planning, ClosingOptions())
+        if not plan.equilibrium:
+            print(f"planning closing failed: {plan.reason}")
+            return 1
+        thresholds = plan.thresholds * args.scale
     spec = DesignSpec(rate=args.rate)
     sensor = SensorModel(seed=args.seed)
     design = design_controller(thresholds, planning, sensor=sensor, spec=spec)
@@ -58,9 +70,16 @@ def run(args) -> int:
         table, _ = robustness(fmu, contacts, thresholds, planning, design=design, path=path)
         files += write_robustness(table, args.out)
         print(table[["case", "success", "settle_err_max_pct", "carry_dev_max_pct", "object_slip_mm", "finger_slip_max_mm"]].to_string(index=False))
+    margin = None
+    if args.margin:
+        margin, mtable = threshold_margin(fmu, contacts, thresholds, planning, scales=args.scales, path=path)
+        mtable.to_csv(Path(args.out) / "threshold_margin.csv", index=False)
+        files.append(Path(args.out) / "threshold_margin.csv")
+        print(mtable[["case", "scale", "success", "object_slip_mm", "finger_slip_max_mm"]].to_string(index=False))
+        print(f"smallest threshold scale surviving {', '.join(WORST_CASES)}: {margin}")
     (Path(args.out) / "execute_summary.json").write_text(json.dumps(
         {"object": args.object, "planning": planning, "plant": plant, "thresholds_N": thresholds.tolist(),
-         "success": res.success, "reason": res.reason, "wall_s": time.perf_counter() - t0,
+         "success": res.success, "reason": res.reason, "threshold_margin": margin, "wall_s": time.perf_counter() - t0,
          "files": [str(f) for f in files]}, indent=2))
     print(f"wrote {args.out} ({time.perf_counter() - t0:.0f} s)")
     return 0 if res.success else 1
