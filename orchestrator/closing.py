@@ -6,11 +6,14 @@ drives the three fingertip centres along their closing paths (straight inward li
 contact normals, or the hand kinematics' paths) and steps the FMU:
 
 1. **approach**: each fingertip moves toward its contact at ``approach_speed`` until it touches;
-2. **squeeze**: fingers go on at a speed that falls as their force rises (force-limited closing,
-   ``v = squeeze_speed * max(0, 1 - fn / force_cap)``) until the grasp can hold the object's
-   weight with a safety factor: :func:`holding_capacity` ``>= safety * m * g``;
-3. **settle**: finger commands are held until *static equilibrium* (below), whose contact forces
-   are the per-finger thresholds.
+2. **iterative closing** (the paper's): finger commands are held until *static equilibrium*
+   (below); if the grasp cannot yet hold the object's weight with a safety factor
+   (:func:`holding_capacity` ``< safety * m * g``), the fingers close by one more increment (a damped
+   Newton step on the penetration, fn ~ delta^1.5, between ``min_increment`` and ``max_increment``,
+   at a force-limited speed ``v = squeeze_speed * max(0, 1 - fn / force_cap)``) and settle again;
+3. the contact forces of the first equilibrium that holds the weight are the per-finger thresholds.
+   Deciding only on settled states makes the thresholds independent of the transient (inertia
+   scaling, damping, step size: tests check).
 
 Static equilibrium (README): over a window of ``window`` seconds, the net external force on the
 object (fingers + table + gravity) is below ``force_tol`` x weight, the net torque below
@@ -54,13 +57,15 @@ class ClosingOptions:
     approach_gap: float = 2e-3       # m, initial clearance between fingertip and surface
     approach_speed: float = 0.02     # m/s, until `slow_zone` before the expected contact
     slow_zone: float = 0.6e-3        # m
-    touch_speed: float = 0.002       # m/s, the last `slow_zone` before contact
+    touch_speed: float = 0.001       # m/s, the last `slow_zone` before contact
     squeeze_speed: float = 0.002     # m/s
+    min_increment: float = 1e-6      # m, smallest closing increment between two settled states
+    max_increment: float = 2e-5      # m, largest one
     force_cap: float = 20.0          # N, per finger: closing speed falls to zero there
     safety: float = 2.0              # holding capacity (holding_capacity) over the weight
     max_depth: float = 0.02          # m, largest advance past the touching point
     window: float = 0.05             # s, equilibrium window
-    force_tol: float = 0.02          # of the weight
+    force_tol: float = 0.05          # of the weight
     energy_tol: float = 1e-4         # of weight x radius
     band_tol: float = 0.01           # largest relative change of a normal force over the window
     t_max: float = 6.0               # s, give up after this
@@ -72,7 +77,7 @@ class ClosingOptions:
     # Numerical relaxation: damping that only shapes the transient (the static thresholds do not
     # depend on it; tests check). The paper's gamma is not given; these make the object's rigid
     # motion between the fingers about critically damped with the scaled inertia.
-    gamma: float = 2000.0            # N s / m^2, contact damping constant of eq. 8
+    gamma: float = 1000.0            # N s / m^2, contact damping constant of eq. 8
     ct: float = 300.0                # N s / m, tangential stick damping of eq. 10
     fCrit: float = 50.0              # Hz, fingertip motion filter
     cTable: float = 300.0            # N s / m per node, table damping
@@ -286,41 +291,55 @@ def close_grasp(fmu: BodyFMU, contacts: GraspContacts, parameters: dict, options
     phase = "approach"
     eq_time = None
     window_n = max(2, int(round(o.window / o.dt)))
+    goal = o.safety * weight
+    target = np.zeros(3)
     with CoSimulation(model, params, outputs=outputs, inputs={**commands, "zTable": 0.0}) as sim:
         out = sim.outputs()
         hold_since = None
         at_max_depth = False
         while sim.time < o.t_max:
             fn = np.array([out[f"fn{f}"] for f in range(3)])
-            normals = np.array([[out[f"n{f}{ax}"] for ax in "xyz"] for f in range(3)])
-            if phase in ("approach", "squeeze"):
+            if phase == "approach":
                 for f in range(3):
                     if s_touch[f] is None and fn[f] > 0:
                         s_touch[f], touch_t[f] = s[f], sim.time
                     if s_touch[f] is None:
                         near = s[f] >= o.approach_gap - o.slow_zone
                         s[f] += (o.touch_speed if near else o.approach_speed) * o.dt
-                    elif s[f] - s_touch[f] < o.max_depth:
-                        s[f] += o.squeeze_speed * max(0.0, 1.0 - fn[f] / o.force_cap) * o.dt
                 if all(t is not None for t in s_touch):
-                    phase = "squeeze"
-                    if holding_capacity(fn, normals, mu) >= o.safety * weight:
-                        phase, hold_since = "settle", sim.time
-                at_max_depth = any(st is not None and s[f] - st >= o.max_depth for f, st in enumerate(s_touch))
-                if at_max_depth and phase != "settle":
-                    phase, hold_since = "settle", sim.time
-                commands = {f"c{f}{ax}Ref": float(centre(f, s[f])[k]) for f in range(3) for k, ax in enumerate("xyz")}
+                    phase, hold_since, target = "hold", sim.time, s.copy()
+            elif phase == "advance":
+                # force-limited advance towards the increment's target
+                for f in range(3):
+                    step = o.squeeze_speed * max(0.0, 1.0 - fn[f] / o.force_cap) * o.dt
+                    s[f] = min(target[f], s[f] + step)
+                if np.all(s >= target - 1e-12):
+                    phase, hold_since = "hold", sim.time
+            commands = {f"c{f}{ax}Ref": float(centre(f, s[f])[k]) for f in range(3) for k, ax in enumerate("xyz")}
             out = sim.step(o.dt, commands)
-            if phase == "settle" and sim.time - hold_since >= o.window:
+            if phase == "hold" and sim.time - hold_since >= o.window:
                 tr = sim.trace().iloc[-window_n:]
                 ok, res = _equilibrium(tr, weight, fmu.radius, o)
-                if ok and holding_capacity(fn, normals, mu) < o.safety * weight and not at_max_depth:
-                    # settled below the holding capacity (an impact overshoot ended the squeeze
-                    # early): go on squeezing
-                    phase = "squeeze"
-                elif ok:
+                if not ok:
+                    continue
+                # settled: the closing is over when the grasp holds the weight with the safety factor,
+                # else the fingers close by one more increment (the paper's iterative closing)
+                fn = np.array([out[f"fn{f}"] for f in range(3)])
+                normals = np.array([[out[f"n{f}{ax}"] for ax in "xyz"] for f in range(3)])
+                tips = np.array([[out[f"c{f}{ax}"] for ax in "xyz"] for f in range(3)])
+                com = np.array([out[f"com{ax}"] for ax in "xyz"])
+                capacity = holding_capacity(fn, normals, mu, points=tips - R * normals, com=com)
+                at_max_depth = any(s[f] - s_touch[f] >= o.max_depth for f in range(3))
+                if capacity >= goal or at_max_depth:
                     eq_time = sim.time
                     break
+                depth = float(np.mean([out[f"delta{f}"] for f in range(3)]))
+                if capacity <= 0 or depth <= 0:
+                    inc = o.max_increment
+                else:  # fn ~ delta^1.5: a damped Newton step on the penetration
+                    inc = 0.8 * depth * ((goal / capacity) ** (2 / 3) - 1)
+                target = s + float(np.clip(inc, o.min_increment, o.max_increment))
+                phase = "advance"
         trace_close = sim.trace()
         thresholds = np.array([out[f"fn{f}"] for f in range(3)])
         tangential = np.array([out[f"ft{f}"] for f in range(3)])
@@ -422,13 +441,15 @@ def liftable_points(points: np.ndarray, normals: np.ndarray, max_tilt: float = m
     return np.flatnonzero(np.abs(normals[:, 2]) <= math.sin(max_tilt))
 
 
-def holding_capacity(fn: np.ndarray, normals: np.ndarray, mu: float, n_edges: int = 8) -> float:
+def holding_capacity(fn: np.ndarray, normals: np.ndarray, mu: float, n_edges: int = 8,
+                     points: np.ndarray | None = None, com: np.ndarray | None = None) -> float:
     """Largest weight (N) the three contacts can hold against gravity at their present normal forces.
 
     Each contact force is ``fn_f`` along the inward normal plus a friction force inside the Coulomb
     cone (an ``n_edges`` pyramid); the fingers must then balance the weight W (along -z) with their
-    horizontal components cancelling. A linear programme (scipy's HiGHS) maximises W. Torques are not
-    balanced here (the lift check tests the full equilibrium). ``normals``: (3, 3) outward unit normals.
+    horizontal components cancelling and, given the contact ``points`` and the centre of mass
+    ``com``, their torques about the centre of mass too. A linear programme (scipy's HiGHS)
+    maximises W. ``normals``: (3, 3) outward unit normals.
     """
     from scipy.optimize import linprog
 
@@ -446,13 +467,16 @@ def holding_capacity(fn: np.ndarray, normals: np.ndarray, mu: float, n_edges: in
             a = 2 * math.pi * k / n_edges
             cols.append((f, -n + mu * (math.cos(a) * u + math.sin(a) * v)))
     nvar = len(cols) + 1  # the lambdas, then W
-    A_eq = np.zeros((6, nvar))
-    b_eq = np.zeros(6)
+    torques = points is not None and com is not None
+    A_eq = np.zeros((9 if torques else 6, nvar))
+    b_eq = np.zeros(len(A_eq))
     for j, (f, d) in enumerate(cols):
         A_eq[:3, j] = d              # sum of contact forces on the object ...
         A_eq[3 + f, j] = 1.0         # ... with the normal force of contact f fixed
+        if torques:                  # ... and no torque about the centre of mass
+            A_eq[6:, j] = np.cross(np.asarray(points[f], float) - np.asarray(com, float), d)
     A_eq[2, -1] = -1.0               # ... equals +W along z (holding the weight)
-    b_eq[3:] = np.maximum(fn, 0.0)
+    b_eq[3:6] = np.maximum(fn, 0.0)
     c = np.zeros(nvar)
     c[-1] = -1.0
     res = linprog(c, A_eq=A_eq, b_eq=b_eq, bounds=[(0, None)] * nvar, method="highs")

@@ -8,7 +8,7 @@ import pytest
 
 from orchestrator.closing import G, ClosingOptions, body_fmu, close_grasp, paper_grasp
 
-OPTIONS = ClosingOptions(t_max=3.0)
+OPTIONS = ClosingOptions(t_max=5.0)
 
 
 @pytest.fixture(scope="module")
@@ -83,12 +83,19 @@ def test_more_friction_needs_no_higher_thresholds(cube, nominal):
     assert grippy.thresholds.sum() <= nominal.thresholds.sum() * 1.001
 
 
-def test_thresholds_do_not_depend_on_the_mass_scaling(cube, nominal):
-    """Numerical choice: inertia scaled x500 instead of x1000 gives the same static forces."""
+@pytest.mark.parametrize("change", [{"parameters": {"massScale": 500.0}}, {"options": {"dt": 2e-3}}],
+                         ids=["mass-scaling-x500", "communication-step-2ms"])
+def test_thresholds_do_not_depend_on_numerical_choices(cube, nominal, change):
+    """Inertia scaled x500 instead of x1000, or 2 ms communication steps instead of 1 ms, give the same
+    static forces within 15 % (each finger) and 5 % (their sum)."""
+    import dataclasses
+
     _mesh, contacts, fmu = cube
-    other = close_grasp(fmu, contacts, {"rho": 50.0, "mu": 0.5, "massScale": 500.0}, OPTIONS)
+    options = dataclasses.replace(OPTIONS, **change.get("options", {}))
+    other = close_grasp(fmu, contacts, {"rho": 50.0, "mu": 0.5, **change.get("parameters", {})}, options)
     assert other.equilibrium, other.reason
     np.testing.assert_allclose(other.thresholds, nominal.thresholds, rtol=0.15)
+    assert other.thresholds.sum() == pytest.approx(nominal.thresholds.sum(), rel=0.05)
 
 
 def test_holding_capacity_against_hand_computed_cases():

@@ -55,3 +55,16 @@ def test_network_calibration_gives_the_modulus():
     alpha = calibrate_alpha(net)
     E, _nu = uniaxial_modulus(net, net.stiffness(4.928e6, alpha))
     assert E == pytest.approx(4.928e6, rel=1e-9)
+
+
+def test_build_cache_is_reused(tmp_path):
+    """A second build with the same Modelica text and toolchain copies the cached FMU: nothing is built."""
+    text = fmu_build.flatten_library()
+    cache = tmp_path / "cache"
+    first = fmu_build.build_fmu(text, "SoftGrasp.SingleContact", tmp_path / "a.fmu", cache_dir=cache)
+    second = fmu_build.build_fmu(text, "SoftGrasp.SingleContact", tmp_path / "b.fmu", cache_dir=cache)
+    assert not first.cached and second.cached
+    assert second.codegen_s == 0 and second.compile_s == 0
+    assert (tmp_path / "a.fmu").read_bytes() == (tmp_path / "b.fmu").read_bytes()
+    other = fmu_build.build_fmu(text, "SoftGrasp.SingleContact", tmp_path / "c.fmu", cache_dir=cache, opt="-O0")
+    assert not other.cached  # another flag is another key
