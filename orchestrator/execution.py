@@ -450,7 +450,7 @@ def execute(fmu: BodyFMU, contacts: GraspContacts, thresholds, planning: dict | 
                     z_table = -path.table_drop + (path.table_drop + z_place) * _smoothstep((t - t_place) / hold)
                 if t >= t_release:
                     phase = "release"
-                    t_rel0 = t
+                    t_rel0, x = t, 0.0
                     u_rel = u.copy()
             elif phase == "release":
                 x = _smoothstep((t - t_rel0) / o.release_time)
@@ -721,3 +721,32 @@ def write_robustness(table: pd.DataFrame, directory: Path) -> list[Path]:
                      f"{f(r['finger_slip_max_mm'], '.3f')} | {r['reason']} |")
     (directory / "robustness.md").write_text("\n".join(lines) + "\n")
     return [directory / "robustness.csv", directory / "robustness.md"]
+
+
+def run_execution(fmu: BodyFMU, contacts: GraspContacts, thresholds, planning: dict | None, directory: Path, *,
+                  plant_factors: dict | None = None, robustness_cases: bool = False, margin_scales=None,
+                  drive: DriveModel = DriveModel(), sensor: SensorModel = SensorModel(), spec: DesignSpec = DesignSpec(),
+                  path: CarryPath = CarryPath(), options: ExecutionOptions = ExecutionOptions()) -> dict:
+    """Everything of an ``execution`` stage in one call (for the scenario pipeline): design, execute
+    against the plant (planning material x ``plant_factors``), optionally the robustness table and the
+    threshold-margin search; writes the outputs into ``directory`` and returns a JSON-able summary."""
+    planning = {**DEFAULT_MATERIAL, **(planning or {})}
+    thresholds = np.asarray(thresholds, float)
+    design = design_controller(thresholds, planning, drive, sensor, spec)
+    kw = dict(drive=drive, sensor=sensor, spec=spec, path=path, options=options)
+    res = execute(fmu, contacts, thresholds, planning, perturbed(planning, plant_factors or {}), design=design, **kw)
+    directory = Path(directory)
+    files = write_execution_outputs(res, directory)
+    summary = {"success": res.success, "reason": res.reason, "checks": res.checks, "controller": design.to_dict()}
+    if robustness_cases:
+        table, _ = robustness(fmu, contacts, thresholds, planning, design=design, **kw)
+        files += write_robustness(table, directory)
+        summary["robustness"] = table.to_dict("records")
+    if margin_scales:
+        scale, mtable = threshold_margin(fmu, contacts, thresholds, planning, scales=margin_scales, **kw)
+        mtable.to_csv(directory / "threshold_margin.csv", index=False)
+        files.append(directory / "threshold_margin.csv")
+        summary["threshold_margin"] = {"smallest_scale": scale, "cases": list(WORST_CASES), "runs": mtable.to_dict("records")}
+    summary["files"] = [str(f) for f in files]
+    (directory / "execution_summary.json").write_text(json.dumps(summary, indent=2, default=_json_default))
+    return summary
