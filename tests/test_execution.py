@@ -156,3 +156,23 @@ def test_cli_refuses_bad_arguments(capsys):
 
     assert main(["execute", "--mu", "-1"]) == 2
     assert "--mu" in capsys.readouterr().err
+
+
+def test_carry_loads_equal_those_of_the_physical_move(nominal):
+    """The emulated path's peak acceleration times massScale is the physical one (module doc)."""
+    from orchestrator.execution import CarryPath
+
+    p = CarryPath()
+    c = nominal.checks["path"]
+    assert c["a_peak_fmu_m_s2"] * 1000.0 == pytest.approx(p.a_peak)
+    assert c["physical_up_s"] == pytest.approx(np.sqrt(10 / np.sqrt(3) * p.up / p.a_peak))
+    tr = nominal.trace
+    dt = ExecutionOptions().dt
+    acc = np.abs(np.diff(tr.pathz.to_numpy(), 2)) / dt ** 2
+    assert acc.max() == pytest.approx(c["a_peak_fmu_m_s2"], rel=0.02)
+    assert tr.pathx.max() == pytest.approx(c["emulated_segment_mm"] * 1e-3, rel=1e-6)
+
+
+def test_perturbed_scales_only_the_named_parameters():
+    p = perturbed({"rho": 50.0, "mu": 0.5}, {"mu": 0.8, "rho": 1.2})
+    assert p["mu"] == pytest.approx(0.4) and p["rho"] == pytest.approx(60.0) and p["E"] == pytest.approx(4.928e6)
