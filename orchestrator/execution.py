@@ -53,6 +53,12 @@ inertial loads equal those of the physical move (200 mm up in 0.77 s, 300 mm acr
 the physical one (a compressed load history, fractions of a millimetre): the stick/slip law (eqs.
 9-10) is rate-independent apart from the damping c_t, so a slip under the physical peak load is a
 slip in the emulation too. Physical path lengths and durations are reported alongside.
+
+**Measured** (cube, rho 50 kg/m3, mu 0.5, thresholds 0.636/0.420/0.624 N): nominal plant carried
+(forces within 2.1 % of the thresholds after 0.60 s of force control, carry deviation 16 %, object
+slip 0.03 mm); E +-20 %, mu +20 %, mass +-20 % carried; mu -20 % dropped; friction halved slides
+during the closing. Scaling all thresholds: x1.5 holds the object under mu -20 %, mass +20 % and both
+(slip < 2 mm) but finger 2's force swings 26-46 % during the carry; x2.5 passes every criterion.
 """
 
 from __future__ import annotations
