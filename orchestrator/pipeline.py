@@ -210,14 +210,18 @@ def plan_arm(scn: Scenario, obj: ObjectModel, grasp) -> ArmPlan:
 # --------------------------------------------------------------------------------------- closing
 
 def closing_options(scn: Scenario):
+    """ClosingOptions of the scenario: its fields over the closing's defaults (the others stay)."""
+    import dataclasses
+
     from .closing import ClosingOptions
 
     s = scn.simulation
-    return ClosingOptions(dt=s.step, t_max=s.end_time, force_cap=s.force_cap, safety=s.safety,
-                          max_depth=s.max_depth * 1e-3, window=s.window, force_tol=s.force_tol,
-                          energy_tol=s.energy_tol, band_tol=s.band_tol, lift_drop=s.lift_drop * 1e-3,
-                          lift_time=s.lift_time, lift_hold=s.lift_hold, slip_tol=s.slip_tol * 1e-3,
-                          gamma=scn.material.gamma, ct=scn.material.c_t)
+    values = dict(dt=s.step, t_max=s.end_time, force_cap=s.force_cap, safety=s.safety, max_depth=s.max_depth * 1e-3,
+                  window=s.window, force_tol=s.force_tol, energy_tol=s.energy_tol, band_tol=s.band_tol,
+                  lift_drop=s.lift_drop * 1e-3, lift_time=s.lift_time, lift_hold=s.lift_hold, slip_tol=s.slip_tol * 1e-3,
+                  creep_tol=s.creep_tol * 1e-3, gamma=scn.material.gamma, ct=scn.material.c_t)
+    known = {f.name for f in dataclasses.fields(ClosingOptions)}
+    return dataclasses.replace(ClosingOptions(), **{k: v for k, v in values.items() if k in known})
 
 
 def closing_parameters(scn: Scenario) -> dict:
@@ -236,33 +240,51 @@ class ClosingStage:
     result: object
     paths: np.ndarray | None
     build_s: float
+    path_depth: float | None = None
 
 
 def run_closing(scn: Scenario, obj: ObjectModel, syn, grasp, *, progress: Progress | None = None) -> ClosingStage:
     """Body FMU (committed, cached or built: ~90 s) and the closing co-simulation with the lift check."""
-    from .closing import GraspContacts, body_fmu, close_grasp
+    from .closing import GraspContacts, body_fmu, body_spec, close_grasp
 
     contacts = GraspContacts(syn.points, syn.normals)
     opts = closing_options(scn)
     R = scn.fingertip.radius * 1e-3
-    t0 = time.perf_counter()
-    fmu = body_fmu(obj.mesh, contacts, R=R, options=opts)
-    build_s = time.perf_counter() - t0
-    paths = None
+    paths, path_depth = None, None
     if scn.simulation.paths == "hand":
         from .kinematics.closing import finger_closing_paths
 
-        try:
-            hp = finger_closing_paths(grasp, np.linspace(0.0, 1.0, 41), opts.max_depth, start_gap=opts.approach_gap)
-        except InputError as exc:
-            raise _err(scn, f"the hand cannot close that far: {str(exc).split(': ', 1)[-1]}", "simulation.max_depth") from None
+        # the hand's paths go max_depth past the pregrasp, or as far as every finger's joint range allows
+        last_exc = None
+        for frac in (1.0, 0.75, 0.5, 0.35, 0.25, 0.15):
+            depth = opts.max_depth * frac
+            try:
+                hp = finger_closing_paths(grasp, np.linspace(0.0, 1.0, 41), depth, start_gap=opts.approach_gap)
+            except InputError as exc:
+                last_exc = exc
+                continue
+            path_depth = depth
+            break
+        else:
+            raise _err(scn, f"the hand cannot close: {str(last_exc).split(': ', 1)[-1]}", "simulation.max_depth")
         paths = np.empty_like(hp)
         for k, f in enumerate(grasp.assignment):  # hand finger k takes synthesis contact f = FMU finger f
             paths[:, f] = hp[:, k]
+    t0 = time.perf_counter()
+    spec, _shift = body_spec(obj.mesh, contacts, R=R, gap=opts.approach_gap, max_depth=opts.max_depth)
+    if not (math.isfinite(spec.alpha) and spec.alpha > 0):
+        # massspring.calibrate_alpha compresses the mesh between its lowest and highest nodes: a
+        # rounded bottom or top (a single node there) leaves it singular. Refused before a build.
+        raise _err(scn, f"the mass-spring calibration of this mesh failed (alpha = {spec.alpha:.3g}): "
+                   "orchestrator.massspring.calibrate_alpha needs flat bottom and top faces (several nodes at the "
+                   "lowest and highest z); use a mesh with a flat base and top, or stop_after: arm", "object.mesh"
+                   if scn.object.mesh else "object")
+    fmu = body_fmu(obj.mesh, contacts, R=R, options=opts)
+    build_s = time.perf_counter() - t0
     if progress:
         progress("closing")
     result = close_grasp(fmu, contacts, closing_parameters(scn), opts, paths=paths)
-    return ClosingStage(fmu, contacts, result, paths, build_s)
+    return ClosingStage(fmu, contacts, result, paths, build_s, path_depth)
 
 
 # ------------------------------------------------------------------------------------------ report
@@ -412,6 +434,7 @@ def build_summary(scn, obj, syn, grasp, plan, clo, timings, status, stop) -> dic
                     "source_key": clo.fmu.key, "reused": bool(clo.fmu.cached)},
             "parameters_SI": closing_parameters(scn),
             "paths": scn.simulation.paths,
+            "hand_path_depth_mm": None if clo.path_depth is None else clo.path_depth * 1e3,
             "thresholds_N": [float(v) for v in r.thresholds],
             "thresholds_by_hand_finger_N": by_finger,
             "tangential_N": [float(v) for v in r.tangential],
@@ -431,6 +454,9 @@ def build_summary(scn, obj, syn, grasp, plan, clo, timings, status, stop) -> dic
         s["stable"] = bool(r.stable)
         s["reason"] = r.reason
     warnings = []
+    if clo is not None and clo.path_depth is not None and clo.path_depth < scn.simulation.max_depth * 1e-3 - 1e-12:
+        warnings.append(f"the hand's closing paths end {clo.path_depth * 1e3:.1f} mm past the pregrasp (joint ranges), "
+                        f"not simulation.max_depth = {scn.simulation.max_depth:g} mm")
     if plan is not None and not plan.collision.ok:
         warnings.append(f"approach collision check: {plan.collision.reason}")
     if grasp is not None and not grasp.details.get("coupled") and max(abs(v) for v in s["pregrasp"]["coupling_offset_deg"]) > 2:

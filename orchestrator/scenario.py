@@ -31,7 +31,11 @@ from typing import Annotated, Any, Literal, Optional, Union
 
 from pydantic import BaseModel, BeforeValidator, ConfigDict, Field, ValidationError, field_validator, model_validator
 
+from .closing import ClosingOptions
 from .errors import InputError
+
+#: the closing's own defaults: the schema's simulation and damping defaults follow them
+_CO = ClosingOptions()
 
 __all__ = ["Scenario", "load_scenario", "load_scenarios", "expand", "inputs_hash", "reference_markdown",
            "ScenarioError", "STAGES"]
@@ -170,10 +174,10 @@ class Material(_Strict):
     E: Pa = Q("Pa", 4.928e6, "Young's modulus of the object (the paper's foam: 4.928 MPa)", gt=0, le=1e12)
     nu: float = Q("1", 0.39, "Poisson's ratio of the object (the paper's foam: 0.39)", gt=-1.0, lt=0.5)
     beta: float = Q("1", 1.0, "cubic hardening of the mass-spring edges", ge=0, le=1e3)
-    gamma: NsM2 = Q("N.s/m2", 2000.0, "contact damping constant of eq. 8 (the paper gives none; numerical)", ge=0, le=1e7)
+    gamma: NsM2 = Q("N.s/m2", _CO.gamma, "contact damping constant of eq. 8 (the paper gives none; numerical)", ge=0, le=1e7)
     mu: float = Q("1", 0.5, "fingertip-object friction coefficient", ge=0, le=5)
     k_t: NPerM = Q("N/m", 1e4, "tangential stick stiffness (eq. 10)", gt=0, le=1e9)
-    c_t: NsPerM = Q("N.s/m", 300.0, "tangential stick damping (eq. 10)", ge=0, le=1e7)
+    c_t: NsPerM = Q("N.s/m", _CO.ct, "tangential stick damping (eq. 10)", ge=0, le=1e7)
 
 
 class Fingertip(_Strict):
@@ -252,21 +256,26 @@ class Simulation(_Strict):
     solver: Literal["CS"] = Field("CS", description="FMI interface: CS (co-simulation, the FMU's own fixed-step "
                                   "solver). ME is not offered for the closing: its closed loop (force-limited "
                                   "fingers) needs stepping with inputs")
-    step: Sec = Q("s", 1e-3, "communication step", gt=0, le=0.01)
-    end_time: Sec = Q("s", 6.0, "give up the closing (no equilibrium) after this numerical time", gt=0, le=100)
-    paths: Literal["hand", "straight"] = Field("hand", description="fingertip paths: the hand kinematics' closing "
-                                               "paths (hand) or straight lines along the inward normals")
-    force_cap: Newton = Q("N", 20.0, "per finger: the closing speed falls to zero at this force", gt=0, le=1000)
-    safety: float = Q("1", 2.0, "the squeeze stops when mu * sum(fn) >= safety * weight", ge=1, le=100)
-    max_depth: mm = Q("mm", 20.0, "largest advance of a finger past its touching point", gt=0, le=50)
-    window: Sec = Q("s", 0.05, "static-equilibrium window", gt=0, le=5)
-    force_tol: float = Q("1", 0.02, "equilibrium: net force below this fraction of the weight", gt=0, le=1)
-    energy_tol: float = Q("1", 1e-4, "equilibrium: kinetic energy below this fraction of weight x radius", gt=0, le=1)
-    band_tol: float = Q("1", 0.01, "equilibrium: largest relative change of a normal force over the window", gt=0, le=1)
-    lift_drop: mm = Q("mm", 10.0, "lift check: how far the table is lowered", gt=0, le=100)
-    lift_time: Sec = Q("s", 0.3, "lift check: lowering time", gt=0, le=10)
-    lift_hold: Sec = Q("s", 0.5, "lift check: hold after lowering", ge=0, le=10)
-    slip_tol: mm = Q("mm", 2.0, "lift check: largest slip of a finger or drop of the COM for a stable grasp", gt=0, le=50)
+    step: Sec = Q("s", _CO.dt, "communication step", gt=0, le=0.01)
+    end_time: Sec = Q("s", _CO.t_max, "give up the closing (no equilibrium) after this numerical time", gt=0, le=100)
+    paths: Literal["straight", "hand"] = Field("straight", description="fingertip paths: straight lines along the "
+                                               "inward normals (default, as the closing's own tests) or the hand "
+                                               "kinematics' closing paths (hand; with the iterative closing they "
+                                               "reached no equilibrium on the cube within 6 s)")
+    force_cap: Newton = Q("N", _CO.force_cap, "per finger: the closing speed falls to zero at this force", gt=0, le=1000)
+    safety: float = Q("1", _CO.safety, "closing ends at the first equilibrium whose holding capacity is >= safety x weight", ge=1, le=100)
+    max_depth: mm = Q("mm", _CO.max_depth * 1e3, "largest advance of a finger past its touching point", gt=0, le=50)
+    window: Sec = Q("s", _CO.window, "static-equilibrium window", gt=0, le=5)
+    force_tol: float = Q("1", _CO.force_tol, "equilibrium: net force below this fraction of the weight", gt=0, le=1)
+    energy_tol: float = Q("1", _CO.energy_tol, "equilibrium: kinetic energy below this fraction of weight x radius", gt=0, le=1)
+    band_tol: float = Q("1", _CO.band_tol, "equilibrium: largest relative change of a normal force over the window", gt=0, le=1)
+    lift_drop: mm = Q("mm", _CO.lift_drop * 1e3, "lift check: how far the table is lowered", gt=0, le=100)
+    lift_time: Sec = Q("s", _CO.lift_time, "lift check: lowering time", gt=0, le=10)
+    lift_hold: Sec = Q("s", _CO.lift_hold, "lift check: hold after lowering", ge=0, le=10)
+    slip_tol: mm = Q("mm", _CO.slip_tol * 1e3, "lift check: largest slip of a finger or drop of the COM for a stable grasp", gt=0, le=50)
+    creep_tol: Annotated[float, _quantity("mm/s")] = Q("mm/s", getattr(_CO, "creep_tol", 2e-5) * 1e3,
+                                                        "lift check: largest sliding speed of the object at the end of "
+                                                        "the hold", gt=0, le=100)
     mass_scale: float = Q("1", 1000.0, "inertia scaling of the quasi-static relaxation (gravity keeps the true mass)",
                           ge=1, le=1e6)
 
@@ -632,7 +641,7 @@ object:
 ```
 
 Bundled here: `cube.yaml` (the paper's cube, 162 nodes, the paper's foam E = 4.928 MPa, nu = 0.39;
-its body FMU is the committed `fmus/GraspBodyCube.fmu`, so it runs in about 20 s), `sphere.yaml`,
+its body FMU is the committed `fmus/GraspBodyCube.fmu`, so it runs in about 40 s), `sphere.yaml`,
 `cylinder.yaml` (with `hand_reach`, its body FMU is built on the first run), `peanut.yaml` (a user
 mesh, `meshes/peanut.stl`) and `cube_sweep.yaml` (2 x 2 sweep of E and mu).
 
