@@ -642,8 +642,10 @@ object:
 
 Bundled here: `cube.yaml` (the paper's cube, 162 nodes, the paper's foam E = 4.928 MPa, nu = 0.39;
 its body FMU is the committed `fmus/GraspBodyCube.fmu`, so it runs in about 40 s), `sphere.yaml`,
-`cylinder.yaml` (with `hand_reach`, its body FMU is built on the first run), `peanut.yaml` (a user
-mesh, `meshes/peanut.stl`) and `cube_sweep.yaml` (2 x 2 sweep of E and mu).
+`cylinder.yaml` (with `hand_reach`, its body FMU is built on the first run), `trilobe.yaml` (a
+user mesh with a flat base, `meshes/trilobe.stl`; its body FMU is built on the first run),
+`peanut.yaml` (a rounded user mesh, `meshes/peanut.stl`, up to the arm stage: the mass-spring
+calibration needs a flat base and top) and `cube_sweep.yaml` (2 x 2 sweep of E and mu).
 
 ## Units
 

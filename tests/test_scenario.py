@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 
 from orchestrator.cli import main
+from orchestrator.errors import InputError
 from orchestrator.scenario import (ScenarioError, expand, inputs_hash, load_scenario, load_scenarios,
                                    reference_markdown, validate)
 
@@ -24,10 +25,12 @@ object:
 
 def test_bundled_scenarios_validate():
     names = {s.name for f in sorted(SCENARIOS.glob("*.yaml")) for s in load_scenarios(f)}
-    assert {"cube", "sphere", "cylinder", "peanut"} <= names
+    assert {"cube", "sphere", "cylinder", "peanut", "trilobe"} <= names
     assert sum(n.startswith("cube-sweep--") for n in names) == 4
     peanut = load_scenario(SCENARIOS / "peanut.yaml")
     assert peanut.resolve(peanut.object.mesh).is_file() and peanut.object.shape is None
+    trilobe = load_scenario(SCENARIOS / "trilobe.yaml")
+    assert trilobe.resolve(trilobe.object.mesh).is_file()
 
 
 def test_cube_scenario_is_the_paper_cube_with_the_paper_foam():
@@ -148,3 +151,14 @@ def test_run_refuses_a_sweep_file(tmp_path, capsys):
 def test_rotated_object_is_refused(tmp_path, capsys):
     err = _run_error(tmp_path, capsys, CUBE + "  pose: {xyz_mm: [700, 0, 40], zyz_deg: [0, 30, 0]}\n")
     assert "object" in err and "B must be 0" in err
+
+
+def test_rounded_mesh_is_refused_before_a_build():
+    """The peanut has a single lowest node: the network calibration is singular (clear error, no build)."""
+    from orchestrator import pipeline as P
+
+    scn = load_scenario(SCENARIOS / "peanut.yaml")
+    obj = P.prepare_object(scn)
+    grasp = P.synthesize_grasp(scn, obj)
+    with pytest.raises(InputError, match="object.mesh: the mass-spring calibration of this mesh failed"):
+        P.run_closing(scn, obj, grasp, P.plan_hand(scn, obj, grasp))
