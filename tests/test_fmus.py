@@ -20,7 +20,9 @@ def _inputs(model):
         return lambda t: {"deltaRef": 0.6e-3 * min(t / 0.15, 1.0), "uRef": 1.5e-3 * max(0.0, min((t - 0.15) / 0.1, 1.0))}
     if "dRef" in names:
         return lambda t: {"dRef": 8e-3 * min(t / 0.15, 1.0)}
-    return lambda t: {}
+    # grasp bodies: fingertips held at their start positions, table in place
+    held = {n: model.variables[n].start or 0.0 for n in names}
+    return lambda t: held
 
 
 def test_fmus_exist():
@@ -57,8 +59,11 @@ def test_cs_and_me_agree(fmu):
     model = FMUModel.load(fmu)
     outputs = [n for n in model.names("output")]
     inputs = _inputs(model)
-    cs = simulate_cs(model, {}, inputs, 0.3, 1e-3, outputs=outputs)
-    me = simulate_me(model, {}, inputs, 0.3, 1e-3, outputs=outputs)
+    # grasp bodies are stiff (1000+ states): CVode needs short output intervals (it allows 500 steps
+    # per interval); 20 ms of the body settling onto the table under gravity
+    t_end, dt = (0.02, 2e-4) if fmu.stem.startswith("GraspBody") else (0.3, 1e-3)
+    cs = simulate_cs(model, {}, inputs, t_end, dt, outputs=outputs)
+    me = simulate_me(model, {}, inputs, t_end, dt, outputs=outputs)
     assert len(cs) == len(me)
     for name in outputs:
         a, b = cs[name].to_numpy(), me[name].to_numpy()
