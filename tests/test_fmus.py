@@ -70,7 +70,9 @@ def test_cs_and_me_agree(fmu):
         if set(np.unique(a)) <= {0.0, 1.0}:  # a flag (stick/slip): may switch one sample apart
             assert np.mean(a[10:] != b[10:]) < 0.02, f"{name}: flags differ on more than 2 % of samples"
             continue
-        scale = max(np.ptp(a), np.abs(a).max(), 1e-12)
+        # bodies: forces below 1 mN and motions below 1 mm are noise-level (weight ~0.1 N, size 80 mm)
+        floor = 1e-3 if fmu.stem.startswith("GraspBody") else 1e-12
+        scale = max(np.ptp(a), np.abs(a).max(), floor)
         # compare after the first 10 ms: ME sees the inputs interpolated, CS zero-order held
         err = np.abs(a[10:] - b[10:]).max() / scale
         assert err < 0.02, f"{name}: CS vs ME differ by {err:.2%} of range"
