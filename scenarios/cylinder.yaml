@@ -1,4 +1,6 @@
 # The paper's foam cylinder (70 mm diameter, 140 mm long, lying along x; 226 nodes).
+# Slow: on the shared 2-core development machine its closing did not finish within 15 min of wall
+# time (8.7 min CPU); the stages up to the arm take 1 s (softgrasp run ... --stop-after arm).
 name: cylinder
 description: paper cylinder, paper foam (E = 4.928 MPa, nu = 0.39), density 50 kg/m^3 (not in the paper)
 object:
