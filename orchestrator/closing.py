@@ -405,7 +405,9 @@ def _equilibrium(tr: pd.DataFrame, weight: float, radius: float, o: ClosingOptio
 
 # ----------------------------------------------------------------------------- the paper's objects
 
-PAPER_FMU_NAMES = {"sphere": "GraspBodySphere", "cube": "GraspBodyCube", "cylinder": "GraspBodyCylinder"}
+# The cylinder's body FMU is not committed: its co-simulation is far too slow (the explicit solver
+# stalls from t = 0; see the closing note), so `--paper-bodies` builds the sphere and the cube only.
+PAPER_FMU_NAMES = {"sphere": "GraspBodySphere", "cube": "GraspBodyCube"}
 
 
 def liftable_grasp(mesh, *, q1_max: float = 0.3) -> GraspContacts:
