@@ -154,20 +154,11 @@ def plot_force_penetration(trace: pd.DataFrame, params: ContactParameters, path:
 
 def write_results(trace: pd.DataFrame, summary: dict, params: ContactParameters, out_dir: Path) -> list[Path]:
     """Write trace.csv/.parquet, force_penetration.png and summary.json into ``out_dir`` atomically."""
-    import shutil
-    import tempfile
+    from .results import atomic_directory
 
     out_dir = Path(out_dir)
-    out_dir.parent.mkdir(parents=True, exist_ok=True)
-    tmp = Path(tempfile.mkdtemp(prefix=f".{out_dir.name}-", dir=out_dir.parent))
-    try:
+    with atomic_directory(out_dir) as tmp:
         write_trace(trace, tmp, "trace")
         plot_force_penetration(trace, params, tmp / "force_penetration.png")
         (tmp / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
-        if out_dir.exists():
-            shutil.rmtree(out_dir)
-        tmp.rename(out_dir)
-    except BaseException:
-        shutil.rmtree(tmp, ignore_errors=True)
-        raise
     return sorted(out_dir.iterdir())

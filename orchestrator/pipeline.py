@@ -31,7 +31,6 @@ from __future__ import annotations
 import json
 import math
 import shutil
-import tempfile
 import time
 from dataclasses import dataclass, field
 from datetime import datetime, timezone
@@ -557,11 +556,11 @@ def write_results(scn, summary, obj, syn, grasp, plan, clo, out_dir: Path) -> Pa
     import yaml
 
     from .cosim import write_trace
+    from .results import atomic_directory
 
     out_dir = Path(out_dir)
     out_dir.parent.mkdir(parents=True, exist_ok=True)
-    tmp = Path(tempfile.mkdtemp(prefix=f".{out_dir.name}-", dir=out_dir.parent))
-    try:
+    with atomic_directory(out_dir) as tmp:
         files = ["summary.json", "scenario.yaml"]
         doc = _scenario_copy(scn, tmp)
         (tmp / "scenario.yaml").write_text(f"# scenario as run by softgrasp ({summary['created_utc']}), every default "
@@ -593,12 +592,6 @@ def write_results(scn, summary, obj, syn, grasp, plan, clo, out_dir: Path) -> Pa
         summary["files"] = sorted(files)
         summary["complete"] = True
         (tmp / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
-        if out_dir.exists():
-            shutil.rmtree(out_dir)
-        tmp.rename(out_dir)
-    except BaseException:
-        shutil.rmtree(tmp, ignore_errors=True)
-        raise
     return out_dir
 
 
