@@ -39,8 +39,9 @@ from .scenario import STAGES, ScenarioError, _read_yaml, expand, inputs_hash, va
 __all__ = ["PlannedRun", "BatchResult", "collect", "is_complete", "run_batch", "SUMMARY_COLUMNS", "write_summary_csv"]
 
 SUMMARY_COLUMNS = ["scenario", "status", "stable", "f1_N", "f2_N", "f3_N", "Q1", "Q2_mm", "epsilon",
-                   "equilibrium_time_s", "total_s", "mesh_s", "synthesis_s", "pregrasp_s", "arm_s", "fmu_s",
-                   "closing_s", "skipped", "failed_stage", "reason", "source", "result"]
+                   "equilibrium_time_s", "executed", "settle_err_max_pct", "object_slip_mm", "robustness_passed",
+                   "total_s", "mesh_s", "synthesis_s", "pregrasp_s", "arm_s", "fmu_s", "closing_s", "execution_s",
+                   "robustness_s", "skipped", "failed_stage", "reason", "source", "result"]
 PROGRESS_TOPIC = "softgrasp-progress"
 
 
@@ -126,6 +127,8 @@ def is_complete(result_dir: Path, inputs_sha256: str) -> dict | None:
         return None
     if not s.get("complete") or s.get("inputs_sha256") != inputs_sha256:
         return None
+    if s.get("status") == "execution_error":  # the execution crashed: run it again
+        return None
     if not all((Path(result_dir) / f).exists() for f in s.get("files", [])):
         return None
     return s
@@ -148,8 +151,19 @@ def _row(name: str, summary: dict | None, *, source: str, result: str = "", stat
         row.update(stable=clo["stable"], equilibrium_time_s=clo["equilibrium_time_s"] if clo["equilibrium_time_s"] is not None else "")
         row.update({f"f{f + 1}_N": clo["thresholds_N"][f] for f in range(3)})
         row["reason"] = reason or clo["reason"]
+    exe = summary.get("execution")
+    if exe:
+        row["executed"] = exe.get("success", False)
+        err = exe.get("settle_error_rel")
+        row["settle_err_max_pct"] = 100 * max(abs(v) for v in err) if err else ""
+        row["object_slip_mm"] = "" if exe.get("object_slip_max_mm") is None else exe["object_slip_max_mm"]
+        rob = exe.get("robustness")
+        row["robustness_passed"] = f"{rob['passed']}/{rob['cases']}" if rob else ""
+        if exe.get("status") == "error":
+            row["reason"] = reason or exe["reason"]
     t = summary.get("timings_s", {})
-    row.update(total_s=t.get("total", ""), **{f"{k}_s": t.get(k, "") for k in ("mesh", "synthesis", "pregrasp", "arm", "fmu", "closing")})
+    row.update(total_s=t.get("total", ""), **{f"{k}_s": t.get(k, "") for k in ("mesh", "synthesis", "pregrasp", "arm", "fmu",
+                                                                                "closing", "execution", "robustness")})
     return row
 
 

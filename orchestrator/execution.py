@@ -66,6 +66,7 @@ from __future__ import annotations
 import json
 import math
 from dataclasses import asdict, dataclass, field, replace
+from functools import lru_cache
 from pathlib import Path
 
 import numpy as np
@@ -272,6 +273,28 @@ class ControllerDesign:
                          "C(z) = Kp + Ki Ts z/(z - 1)"}
 
 
+@lru_cache(maxsize=32)
+def _gain_search(drive: DriveModel, sensor: SensorModel, spec: DesignSpec) -> tuple[float, float, dict]:
+    """Normalised gains k*Kp (1) and k*Ki (1/s) of the fastest loop meeting the margins and the crossover
+    limit, and its loop numbers. The loop normalised by the stiffness k does not depend on k, so the
+    search depends on the drive, sensor and spec only (cached; a copy of the numbers is returned)."""
+    best = None
+    Ts = 1.0 / spec.rate
+    for r in (0.0, 0.05, 0.1, 0.2, 0.3):
+        for gi in np.geomspace(0.5, 200.0, 60):
+            num = loop_numbers(1.0, r, gi, drive, sensor, Ts, step=False)
+            if not (num["stable"] and num["gain_margin_db"] >= spec.min_gm_db and num["phase_margin_deg"] >= spec.min_pm_deg
+                    and num["crossover_hz"] <= spec.max_crossover_hz):
+                continue
+            if best is None or num["crossover_hz"] > best[2]["crossover_hz"]:
+                best = (r, gi, num)
+    if best is None:
+        raise InputError(f"no PI gains meet the margins (GM >= {spec.min_gm_db:g} dB, PM >= {spec.min_pm_deg:g} deg, "
+                         f"crossover <= {spec.max_crossover_hz:g} Hz) for this drive, sensor and rate", field="execution.controller")
+    r, gi, _ = best
+    return float(r), float(gi), loop_numbers(1.0, r, gi, drive, sensor, Ts)
+
+
 def design_controller(thresholds, material: dict | None = None, drive: DriveModel = DriveModel(),
                       sensor: SensorModel = SensorModel(), spec: DesignSpec = DesignSpec()) -> ControllerDesign:
     """Per-finger PI force controllers for the thresholds (module doc)."""
@@ -282,20 +305,7 @@ def design_controller(thresholds, material: dict | None = None, drive: DriveMode
     kc = contact_stiffness(thresholds, m["E"], m["nu"], m["R"], m["E1"], m["nu1"])
     kd = spec.series * kc
     Ts = 1.0 / spec.rate
-    # normalised gains: loop gain k*Ki (1/s) and k*Kp (1); search the fastest loop meeting the margins
-    best = None
-    for r in (0.0, 0.05, 0.1, 0.2, 0.3):
-        for gi in np.geomspace(0.5, 200.0, 60):
-            num = loop_numbers(1.0, r, gi, drive, sensor, Ts, step=False)
-            if not (num["stable"] and num["gain_margin_db"] >= spec.min_gm_db and num["phase_margin_deg"] >= spec.min_pm_deg
-                    and num["crossover_hz"] <= spec.max_crossover_hz):
-                continue
-            if best is None or num["crossover_hz"] > best[2]["crossover_hz"]:
-                best = (r, gi, num)
-    if best is None:
-        raise InputError("no PI gains meet the margins for this drive/sensor/rate", field="execution.design")
-    r, gi, _ = best
-    num = loop_numbers(1.0, r, gi, drive, sensor, Ts)
+    r, gi, num = _gain_search(drive, sensor, spec)
     kp, ki = r / kd, gi / kd
     E_hi = m["E"] * 1.2
     k_hi = contact_stiffness(thresholds, E_hi, m["nu"], m["R"], m["E1"], m["nu1"]) / kc  # ratio, same for all
@@ -303,7 +313,7 @@ def design_controller(thresholds, material: dict | None = None, drive: DriveMode
     k_lo = contact_stiffness(thresholds, E_lo, m["nu"], m["R"], m["E1"], m["nu1"]) / kc
     bounds = {"k_c (no series compliance), E +20 %": loop_numbers(float(k_hi[0]) / spec.series, r, gi, drive, sensor, Ts),
               "series k, E -20 %": loop_numbers(float(k_lo[0]), r, gi, drive, sensor, Ts)}
-    return ControllerDesign(thresholds, kc, kd, kp, ki, spec.rate, drive, sensor, spec, num, bounds,
+    return ControllerDesign(thresholds, kc, kd, kp, ki, spec.rate, drive, sensor, spec, dict(num), bounds,
                             {"kp_times_k": float(r), "ki_times_k_per_s": float(gi)})
 
 
@@ -692,15 +702,24 @@ def plot_design(design: ControllerDesign, path: Path) -> None:
     plt.close(fig)
 
 
-def write_execution_outputs(res: ExecutionResult, directory: Path, stem: str = "execution") -> list[Path]:
-    """Trace (CSV + Parquet), report JSON, closed-loop plot, design plot."""
+def write_execution_outputs(res: ExecutionResult, directory: Path, stem: str = "execution", *,
+                            parquet: bool = True, csv: bool = True, plots: bool = True) -> list[Path]:
+    """Trace (CSV and/or Parquet), report JSON (summary and controller), closed-loop plot, design plot."""
     directory = Path(directory)
-    files = write_trace(res.trace, directory, f"{stem}_trace")
+    directory.mkdir(parents=True, exist_ok=True)
+    if csv:
+        files = write_trace(res.trace, directory, f"{stem}_trace", parquet=parquet)
+    else:
+        files = [directory / f"{stem}_trace.parquet"]
+        res.trace.to_parquet(files[0], index=False)
     report = {"summary": res.summary(), "controller": res.design.to_dict()}
     (directory / f"{stem}_report.json").write_text(json.dumps(report, indent=2, default=_json_default))
-    plot_execution(res, directory / f"{stem}_forces.png")
-    plot_design(res.design, directory / "controller_design.png")
-    return files + [directory / f"{stem}_report.json", directory / f"{stem}_forces.png", directory / "controller_design.png"]
+    files.append(directory / f"{stem}_report.json")
+    if plots:
+        plot_execution(res, directory / f"{stem}_forces.png")
+        plot_design(res.design, directory / "controller_design.png")
+        files += [directory / f"{stem}_forces.png", directory / "controller_design.png"]
+    return files
 
 
 def _json_default(x):
@@ -729,30 +748,138 @@ def write_robustness(table: pd.DataFrame, directory: Path) -> list[Path]:
     return [directory / "robustness.csv", directory / "robustness.md"]
 
 
-def run_execution(fmu: BodyFMU, contacts: GraspContacts, thresholds, planning: dict | None, directory: Path, *,
-                  plant_factors: dict | None = None, robustness_cases: bool = False, margin_scales=None,
-                  drive: DriveModel = DriveModel(), sensor: SensorModel = SensorModel(), spec: DesignSpec = DesignSpec(),
-                  path: CarryPath = CarryPath(), options: ExecutionOptions = ExecutionOptions()) -> dict:
-    """Everything of an ``execution`` stage in one call (for the scenario pipeline): design, execute
-    against the plant (planning material x ``plant_factors``), optionally the robustness table and the
-    threshold-margin search; writes the outputs into ``directory`` and returns a JSON-able summary."""
+@dataclass
+class ExecutionRun:
+    """What :func:`run_execution` did: the execution against the plant, its controller, optionally the
+    robustness table and the threshold-margin search, and the wall time of each part (s)."""
+
+    result: ExecutionResult
+    design: ControllerDesign
+    plant_factors: dict
+    scale: float
+    options: ExecutionOptions = ExecutionOptions()
+    robustness: pd.DataFrame | None = None
+    margin: float | None = None
+    margin_scales: tuple | None = None
+    margin_cases: dict | None = None
+    margin_table: pd.DataFrame | None = None
+    timings: dict = field(default_factory=dict)
+
+    def summary(self) -> dict:
+        """JSON-able numbers of the run (the scenario summary's ``execution`` section)."""
+        r, c, n = self.result, self.result.checks, self.design.nominal
+        out = {
+            "status": "done", "success": bool(r.success), "reason": r.reason,
+            "thresholds_scale": self.scale, "references_N": c["thresholds_N"],
+            "plant_factors": self.plant_factors, "plant_SI": {k: r.plant[k] for k in ("E", "mu", "rho") if k in r.plant},
+            "settled": c["settled"], "settle_error_rel": c["settle_error_rel"], "settle_time_s": c["settle_time_s"],
+            "carry_force_dev_rel": c["carry_force_dev_rel"], "object_slip_max_mm": c["object_slip_max_mm"],
+            "finger_slip_mm": c["finger_slip_mm"], "dropped": c["dropped"],
+            "criteria": {"settle_band_rel": self.options.settle_band, "carry_band_rel": self.options.carry_band,
+                         "slip_tol_mm": self.options.slip_tol * 1e3, "drop_tol_mm": self.options.drop_tol * 1e3},
+            "controller": {"rate_hz": self.design.rate, "kp_m_per_N": self.design.kp.tolist(), "ki_m_per_Ns": self.design.ki.tolist(),
+                           "gain_margin_db": n["gain_margin_db"], "phase_margin_deg": n["phase_margin_deg"],
+                           "crossover_hz": n["crossover_hz"], "bandwidth_hz": n.get("bandwidth_hz"),
+                           "settling_time_s": n.get("settling_time_s"), "overshoot_pct": n.get("overshoot_pct"),
+                           "meets_minimums": self.design.ok(),
+                           "minimums": {"gain_margin_db": self.design.spec.min_gm_db, "phase_margin_deg": self.design.spec.min_pm_deg}},
+            "path": c["path"],
+            "robustness": None, "threshold_margin": None,
+        }
+        if self.robustness is not None:
+            t = self.robustness
+            out["robustness"] = {"cases": int(len(t)), "passed": int(t.success.sum()),
+                                 "failed": [str(x) for x in t.case[~t.success]],
+                                 "rows": json.loads(t.to_json(orient="records"))}
+        if self.margin_scales:
+            out["threshold_margin"] = {"smallest_scale": self.margin, "scales_tried": sorted(self.margin_scales),
+                                       "cases": list(self.margin_cases or WORST_CASES),
+                                       "meaning": "smallest scale of the closing's thresholds (from scales_tried) at which "
+                                                  "every case succeeds; null: none of them"}
+        out["timings_s"] = dict(self.timings)
+        return out
+
+    def write(self, directory: Path, *, parquet: bool = True, csv: bool = True, plots: bool = True) -> list[Path]:
+        """Traces, controller report, plots, robustness table and margin runs into ``directory``."""
+        directory = Path(directory)
+        files = write_execution_outputs(self.result, directory, parquet=parquet, csv=csv, plots=plots)
+        if self.robustness is not None:
+            files += write_robustness(self.robustness, directory)
+        if self.margin_table is not None:
+            self.margin_table.to_csv(directory / "threshold_margin.csv", index=False)
+            files.append(directory / "threshold_margin.csv")
+        return files
+
+
+def perturbation_cases(E: float = 0.2, mu: float = 0.2, mass: float = 0.2, *, nominal: bool = True) -> dict:
+    """Robustness cases: each of E, mu and the mass (density) up and down by its relative factor (0: none)."""
+    cases = {"nominal": {}} if nominal else {}
+    for name, key, x in (("E", "E", E), ("mu", "mu", mu), ("mass", "rho", mass)):
+        if x:
+            cases[f"{name} +{100 * x:g}%"] = {key: 1 + x}
+            cases[f"{name} -{100 * x:g}%"] = {key: 1 - x}
+    return cases
+
+
+def worst_cases(mu: float = 0.2, mass: float = 0.2) -> dict:
+    """The binding perturbations for the threshold margin: friction down, mass up, both."""
+    out = {}
+    if mu:
+        out[f"mu -{100 * mu:g}%"] = {"mu": 1 - mu}
+    if mass:
+        out[f"mass +{100 * mass:g}%"] = {"rho": 1 + mass}
+    if mu and mass:
+        out[f"mu -{100 * mu:g}% & mass +{100 * mass:g}%"] = {"mu": 1 - mu, "rho": 1 + mass}
+    return out
+
+
+def run_execution(fmu: BodyFMU, contacts: GraspContacts, thresholds, planning: dict | None, directory: Path | None = None, *,
+                  plant_factors: dict | None = None, scale: float = 1.0, robustness_cases: bool | dict = False,
+                  margin_scales=None, margin_cases: dict | None = None, drive: DriveModel = DriveModel(),
+                  sensor: SensorModel = SensorModel(), spec: DesignSpec = DesignSpec(), path: CarryPath = CarryPath(),
+                  options: ExecutionOptions = ExecutionOptions(), progress=None) -> ExecutionRun:
+    """Everything of an ``execution`` stage in one call (the scenario pipeline's): design the controller
+    for the thresholds x ``scale`` on the planning model, execute against the plant (planning material x
+    ``plant_factors``, keys E, mu, rho), optionally the robustness table (``True``: E, mu, mass +-20 %;
+    or a dict of cases as :data:`PERTURBATIONS`) and the threshold-margin search over
+    ``margin_scales`` (cases ``margin_cases``, default :data:`WORST_CASES`). Writes the outputs into
+    ``directory`` when given. ``progress(stage)`` is called before each part."""
+    import time
+
+    say = progress or (lambda stage: None)
     planning = {**DEFAULT_MATERIAL, **(planning or {})}
-    thresholds = np.asarray(thresholds, float)
-    design = design_controller(thresholds, planning, drive, sensor, spec)
+    factors = {k: float(v) for k, v in (plant_factors or {}).items() if float(v) != 1.0}
+    base = np.asarray(thresholds, float)
+    th = base * scale
+    timings = {}
+    t0 = time.perf_counter()
+    design = design_controller(th, planning, drive, sensor, spec)
     kw = dict(drive=drive, sensor=sensor, spec=spec, path=path, options=options)
-    res = execute(fmu, contacts, thresholds, planning, perturbed(planning, plant_factors or {}), design=design, **kw)
-    directory = Path(directory)
-    files = write_execution_outputs(res, directory)
-    summary = {"success": res.success, "reason": res.reason, "checks": res.checks, "controller": design.to_dict()}
+    res = execute(fmu, contacts, th, planning, perturbed(planning, factors), design=design, **kw)
+    timings["execution"] = round(time.perf_counter() - t0, 3)
+    run = ExecutionRun(res, design, {"E": 1.0, "mu": 1.0, "rho": 1.0, **factors}, float(scale), options, timings=timings)
     if robustness_cases:
-        table, _ = robustness(fmu, contacts, thresholds, planning, design=design, **kw)
-        files += write_robustness(table, directory)
-        summary["robustness"] = table.to_dict("records")
+        say("robustness")
+        t0 = time.perf_counter()
+        cases = dict(PERTURBATIONS if robustness_cases is True else robustness_cases)
+        reuse = not factors and cases.get("nominal", None) == {}
+        if reuse:  # the nominal plant is the execution just run (same plan, controller and seed)
+            cases.pop("nominal")
+        table, _ = robustness(fmu, contacts, base, planning, cases=cases, scale=scale, design=design, **kw)
+        if reuse:
+            table = pd.concat([pd.DataFrame([outcome_row("nominal", res, scale=float(scale))]), table], ignore_index=True)
+        run.robustness = table
+        timings["robustness"] = round(time.perf_counter() - t0, 3)
     if margin_scales:
-        scale, mtable = threshold_margin(fmu, contacts, thresholds, planning, scales=margin_scales, **kw)
-        mtable.to_csv(directory / "threshold_margin.csv", index=False)
-        files.append(directory / "threshold_margin.csv")
-        summary["threshold_margin"] = {"smallest_scale": scale, "cases": list(WORST_CASES), "runs": mtable.to_dict("records")}
-    summary["files"] = [str(f) for f in files]
-    (directory / "execution_summary.json").write_text(json.dumps(summary, indent=2, default=_json_default))
-    return summary
+        say("threshold margin")
+        t0 = time.perf_counter()
+        run.margin_cases = dict(margin_cases or WORST_CASES)
+        run.margin_scales = tuple(float(x) for x in margin_scales)
+        run.margin, run.margin_table = threshold_margin(fmu, contacts, base, planning, scales=run.margin_scales,
+                                                        cases=run.margin_cases, **kw)
+        timings["threshold_margin"] = round(time.perf_counter() - t0, 3)
+    if directory is not None:
+        files = run.write(directory)
+        (Path(directory) / "execution_summary.json").write_text(
+            json.dumps({**run.summary(), "files": [f.name for f in files]}, indent=2, default=_json_default))
+    return run

@@ -8,6 +8,7 @@ Each stage is a function a Python user can call on its own::
     hand = plan_hand(scn, obj, syn)           # Algorithm 2: q_M1..q_M4, TCP pose
     arm = plan_arm(scn, obj, hand)            # arm IK, approach trajectory, collision check
     clo = run_closing(scn, obj, syn, hand)    # closing co-simulation + lift check (the body FMU)
+    exe = run_execution_stage(scn, clo)       # with an `execution` section: force control, carry, robustness
     report = run_scenario(scn, "results")     # all of it, written to results/<name>/
 
 Frames: the mesh is in the object frame WobjO (centre of mass at the origin, z up); the object pose
@@ -24,6 +25,13 @@ and field, before any result directory exists. A closing without static equilibr
 the directory is written (best state, traces so far) with ``status: no_equilibrium``; the command
 line exits 1. Results are written into a temporary directory next to the target and renamed, so
 a result directory is never half-written.
+
+The execution stage (scenario section ``execution``) runs after a closing that reached static
+equilibrium, with the closing's body FMU as the plant, its contacts and its thresholds. Its settings
+are checked before any stage runs (the controller design does not depend on the thresholds). A
+failure of the execution itself is a result too: the closing's results are written, the summary's
+``execution`` section says what failed (``status: error``), ``status`` is ``execution_error`` and the
+command line exits 1.
 """
 
 from __future__ import annotations
@@ -43,12 +51,18 @@ from .errors import InputError
 from .scenario import STAGES, Scenario, inputs_hash, load_scenario, material_values
 
 __all__ = ["ObjectModel", "Grasp", "ArmPlan", "ClosingStage", "RunReport", "prepare_object", "synthesize_grasp",
-           "plan_hand", "plan_arm", "run_closing", "run_scenario", "run_file", "package_versions",
-           "RESULT_FILES", "closing_options", "closing_parameters"]
+           "plan_hand", "plan_arm", "run_closing", "run_execution_stage", "run_scenario", "run_file", "package_versions",
+           "RESULT_FILES", "EXECUTION_FILES", "ROBUSTNESS_FILES", "closing_options", "closing_parameters",
+           "execution_settings", "check_execution"]
 
 #: Files of a complete result (closing runs); partial runs (stop_after) write the first ones only.
 RESULT_FILES = ("summary.json", "scenario.yaml", "synthesis.png", "pregrasp.png", "trajectory.csv",
                 "closing_trace.csv", "closing_trace.parquet", "closing.png")
+#: Added by the execution stage (closed-loop traces, controller report, plots) ...
+EXECUTION_FILES = ("execution_trace.csv", "execution_trace.parquet", "execution_report.json", "execution_forces.png",
+                   "controller_design.png")
+#: ... and by its robustness table (threshold_margin.csv with execution.robustness.margin_scales).
+ROBUSTNESS_FILES = ("robustness.csv", "robustness.md")
 
 Progress = Callable[[str], None]
 
@@ -286,6 +300,65 @@ def run_closing(scn: Scenario, obj: ObjectModel, syn, grasp, *, progress: Progre
     return ClosingStage(fmu, contacts, result, paths, build_s, path_depth)
 
 
+# -------------------------------------------------------------------------------------- execution
+
+def execution_settings(scn: Scenario) -> dict:
+    """Keyword arguments of :func:`orchestrator.execution.run_execution` from the scenario's ``execution``
+    section (SI; the plant and the FMU numerics follow the scenario's material)."""
+    import dataclasses
+
+    from .execution import (CarryPath, DesignSpec, DriveModel, ExecutionOptions, SensorModel, perturbation_cases,
+                            worst_cases)
+
+    e = scn.execution
+    c, se, ca, su, r = e.controller, e.sensor, e.carry, e.success, e.robustness
+    options = dataclasses.replace(ExecutionOptions(), dt=e.step, approach_time=e.approach_time, ramp_time=e.ramp_time,
+                                  force_time_max=su.force_time, settle_band=su.settle_band,
+                                  settle_window=su.settle_window, carry_band=su.carry_band, slip_tol=su.slip_tol * 1e-3,
+                                  drop_tol=su.drop_tol * 1e-3, gamma=scn.material.gamma, ct=scn.material.c_t)
+    return dict(
+        plant_factors={"E": e.plant.E, "mu": e.plant.mu, "rho": e.plant.mass}, scale=e.thresholds_scale,
+        robustness_cases=perturbation_cases(r.E, r.mu, r.mass) if r.enabled else False,
+        margin_scales=r.margin_scales, margin_cases=worst_cases(r.mu, r.mass) if r.margin_scales else None,
+        drive=DriveModel(tau=c.drive_tau, f_filter=c.drive_filter),
+        sensor=SensorModel(noise=se.noise, bias=se.bias, tau=se.lag, seed=se.seed),
+        spec=DesignSpec(rate=c.rate, series=c.series, min_gm_db=c.min_gain_margin, min_pm_deg=c.min_phase_margin,
+                        bound_gm_db=c.bound_gain_margin, bound_pm_deg=c.bound_phase_margin,
+                        max_crossover_hz=c.max_crossover),
+        path=CarryPath(up=ca.up * 1e-3, across=ca.across * 1e-3, a_peak=ca.peak_acceleration,
+                       segment_time=ca.segment_time, hold=ca.hold, table_drop=ca.table_drop * 1e-3),
+        options=options)
+
+
+def check_execution(scn: Scenario) -> None:
+    """Refuse, before any stage runs, an execution section whose controller cannot be designed or misses
+    its margin minimums (the design normalised by the contact stiffness does not depend on the thresholds)."""
+    if scn.execution is None or not scn.execution.enabled:
+        return
+    from .execution import design_controller
+
+    kw = execution_settings(scn)
+    try:
+        d = design_controller(np.ones(3), closing_parameters(scn), kw["drive"], kw["sensor"], kw["spec"])
+    except InputError as exc:
+        raise _err(scn, str(exc).split(": ", 1)[-1] if exc.field else str(exc), "execution.controller") from None
+    if not d.ok():
+        bad = [f"{name}: GM {b['gain_margin_db']:.1f} dB, PM {b['phase_margin_deg']:.0f} deg" for name, b in d.bounds.items()
+               if not (b["stable"] and b["gain_margin_db"] >= d.spec.bound_gm_db and b["phase_margin_deg"] >= d.spec.bound_pm_deg)]
+        raise _err(scn, "the designed force loop misses the minimums at the stiffness bounds "
+                   f"(bound_gain_margin {d.spec.bound_gm_db:g} dB, bound_phase_margin {d.spec.bound_pm_deg:g} deg): "
+                   + "; ".join(bad), "execution.controller")
+
+
+def run_execution_stage(scn: Scenario, clo: ClosingStage, *, progress: Progress | None = None):
+    """The emulated execution of the closing's plan (its FMU, contacts and thresholds) with the scenario's
+    ``execution`` settings -> :class:`orchestrator.execution.ExecutionRun` (exceptions propagate)."""
+    from .execution import run_execution
+
+    return run_execution(clo.fmu, clo.contacts, clo.result.thresholds, closing_parameters(scn), progress=progress,
+                         **execution_settings(scn))
+
+
 # ------------------------------------------------------------------------------------------ report
 
 def package_versions() -> dict:
@@ -329,8 +402,8 @@ def _finite(v):
 
 @dataclass
 class RunReport:
-    """What :func:`run_scenario` did: ``status`` complete | partial | no_equilibrium, the summary dict,
-    the result directory, the stage objects (for Python users)."""
+    """What :func:`run_scenario` did: ``status`` complete | partial | no_equilibrium | execution_error, the
+    summary dict, the result directory, the stage objects (for Python users)."""
 
     name: str
     status: str
@@ -361,6 +434,7 @@ def run_scenario(scn: Scenario, out_root: str | Path | None = None, *, progress:
         timings[stage] = round(time.perf_counter() - t, 3)
         return out
 
+    check_execution(scn)
     obj = timed("mesh", prepare_object, scn)
     syn = timed("synthesis", synthesize_grasp, scn, obj)
     stages: dict = {"object": obj, "synthesis": syn}
@@ -373,18 +447,47 @@ def run_scenario(scn: Scenario, out_root: str | Path | None = None, *, progress:
         clo = stages["closing"] = timed("fmu", run_closing, scn, obj, syn, grasp, progress=say)
         timings["closing"] = round(timings.pop("fmu") - clo.build_s, 3)
         timings["fmu"] = round(clo.build_s, 3)
+    exe_info = None
+    if clo is not None and scn.execution is not None and scn.execution.enabled:
+        exe_info = _execution(scn, clo, stages, timings, say)
     timings["total"] = round(time.perf_counter() - t_all, 3)
     if clo is None:
         status = "partial"
+    elif not clo.result.equilibrium:
+        status = "no_equilibrium"
     else:
-        status = "complete" if clo.result.equilibrium else "no_equilibrium"
+        status = "execution_error" if exe_info is not None and exe_info["status"] == "error" else "complete"
     summary = build_summary(scn, obj, syn, grasp, plan, clo, timings, status, stop)
+    if exe_info is not None:
+        summary["execution"] = exe_info
     out_dir = None
     if write:
         say("write")
         root = Path(out_root if out_root is not None else scn.outputs.dir)
-        out_dir = write_results(scn, summary, obj, syn, grasp, plan, clo, root / scn.name)
-    return RunReport(scn.name, status, summary, out_dir, stages)
+        out_dir = write_results(scn, summary, obj, syn, grasp, plan, clo, root / scn.name, exe=stages.get("execution"))
+    return RunReport(scn.name, summary["status"], summary, out_dir, stages)
+
+
+def _execution(scn: Scenario, clo: ClosingStage, stages: dict, timings: dict, say: Progress) -> dict:
+    """Run the execution stage into ``stages['execution']``; its summary section (never raises)."""
+    import traceback
+
+    if not clo.result.equilibrium:
+        return {"status": "skipped", "success": False,
+                "reason": "not run: the closing reached no static equilibrium (no thresholds to execute)"}
+    say("execution")
+    t = time.perf_counter()
+    try:
+        exe = stages["execution"] = run_execution_stage(scn, clo, progress=say)
+    except Exception as exc:  # reported in the summary; the closing's results are kept
+        timings["execution"] = round(time.perf_counter() - t, 3)
+        where = traceback.extract_tb(exc.__traceback__)[-1]
+        return {"status": "error", "success": False, "reason": f"the execution failed: {type(exc).__name__}: {exc}",
+                "where": f"{Path(where.filename).name}:{where.lineno}"}
+    for k in ("execution", "robustness", "threshold_margin"):
+        if k in exe.timings:
+            timings[k] = exe.timings[k]
+    return exe.summary()
 
 
 def build_summary(scn, obj, syn, grasp, plan, clo, timings, status, stop) -> dict:
@@ -469,37 +572,6 @@ def build_summary(scn, obj, syn, grasp, plan, clo, timings, status, stop) -> dic
 
 # ------------------------------------------------------------------------------------------- plots
 
-def _plot_synthesis(path: Path, obj: ObjectModel, grasp: Grasp) -> None:
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    syn = grasp.synthesis
-    p = obj.points * 1e3
-    t = grasp.points * 1e3
-    fig = plt.figure(figsize=(6.4, 6.0))
-    ax = fig.add_subplot(projection="3d")
-    ax.scatter(*p.T, s=4, c="0.6", depthshade=False, label=f"surface points ({len(p)})")
-    ax.plot(*np.vstack([t, t[:1]]).T, c="tab:red", lw=2, label=f"grasp triangle (Q1 = {syn.q1:.3f})")
-    ax.scatter(*t.T, s=40, c="tab:red", depthshade=False)
-    ax.scatter(*(syn.centroid * 1e3), s=50, c="tab:blue", marker="^", depthshade=False,
-               label=f"centroid C_T (Q2 = {syn.q2 * 1e3:.3f} mm)")
-    ax.scatter(*(obj.com * 1e3), s=50, c="k", marker="x", depthshade=False, label="centre of mass C_O")
-    lo, hi = p.min(axis=0), p.max(axis=0)
-    mid, half = (lo + hi) / 2, (hi - lo).max() / 2
-    ax.set_xlim(mid[0] - half, mid[0] + half)
-    ax.set_ylim(mid[1] - half, mid[1] + half)
-    ax.set_zlim(mid[2] - half, mid[2] + half)
-    ax.set_box_aspect((1, 1, 1))
-    ax.set_xlabel("x (mm)"); ax.set_ylabel("y (mm)"); ax.set_zlabel("z (mm)")
-    ax.set_title(f"Initial grasp: {obj.label}")
-    ax.legend(loc="upper left", fontsize=8)
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-
-
 def _plot_closing(path: Path, clo: ClosingStage, grasp) -> None:
     import matplotlib
 
@@ -551,7 +623,7 @@ def _scenario_copy(scn: Scenario, tmp: Path) -> dict:
     return doc
 
 
-def write_results(scn, summary, obj, syn, grasp, plan, clo, out_dir: Path) -> Path:
+def write_results(scn, summary, obj, syn, grasp, plan, clo, out_dir: Path, *, exe=None) -> Path:
     """Write everything into a temporary sibling directory, then rename it to ``out_dir``."""
     import yaml
 
@@ -566,7 +638,9 @@ def write_results(scn, summary, obj, syn, grasp, plan, clo, out_dir: Path) -> Pa
         (tmp / "scenario.yaml").write_text(f"# scenario as run by softgrasp ({summary['created_utc']}), every default "
                                            f"written out\n" + yaml.safe_dump(doc, sort_keys=False))
         if scn.outputs.plots:
-            _plot_synthesis(tmp / "synthesis.png", obj, syn)
+            from .synthesis_plot import plot_grasp
+
+            plot_grasp(tmp / "synthesis.png", obj.points, syn.synthesis, obj.label)
             files.append("synthesis.png")
         if plan is not None:
             from .kinematics import trajectory
@@ -589,6 +663,15 @@ def write_results(scn, summary, obj, syn, grasp, plan, clo, out_dir: Path) -> Pa
             if scn.outputs.plots:
                 _plot_closing(tmp / "closing.png", clo, grasp)
                 files.append("closing.png")
+        if exe is not None:
+            fmts = scn.outputs.formats
+            try:
+                written = exe.write(tmp, csv="csv" in fmts, parquet="parquet" in fmts, plots=scn.outputs.plots)
+            except Exception as exc:  # the closing's results are kept; the summary says what failed
+                written = []
+                summary["execution"].update(status="error", write_error=f"{type(exc).__name__}: {exc}")
+                summary["status"] = "execution_error"
+            files += [p.name for p in written]
         summary["files"] = sorted(files)
         summary["complete"] = True
         (tmp / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")

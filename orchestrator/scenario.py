@@ -32,10 +32,13 @@ from typing import Annotated, Any, Literal, Optional, Union
 from pydantic import BaseModel, BeforeValidator, ConfigDict, Field, ValidationError, field_validator, model_validator
 
 from .closing import ClosingOptions
+from .execution import CarryPath, DesignSpec, DriveModel, ExecutionOptions, SensorModel
 from .errors import InputError
 
 #: the closing's own defaults: the schema's simulation and damping defaults follow them
 _CO = ClosingOptions()
+#: the execution's defaults: the schema's execution section follows them
+_DR, _SE, _DS, _CP, _EO = DriveModel(), SensorModel(), DesignSpec(), CarryPath(), ExecutionOptions()
 
 __all__ = ["Scenario", "load_scenario", "load_scenarios", "expand", "inputs_hash", "reference_markdown",
            "ScenarioError", "STAGES"]
@@ -286,6 +289,134 @@ class Simulation(_Strict):
         return self
 
 
+# ------------------------------------------------------------------------------------- execution
+
+Hz = Annotated[float, _quantity("Hz")]
+MPerS2 = Annotated[float, _quantity("m/s2")]
+
+
+class PlantFactors(_Strict):
+    """The plant ("reality": the body FMU the execution runs against) relative to the planning model
+    (the scenario's material and density, with which the thresholds and the controller were made)."""
+
+    E: float = Q("1", 1.0, "plant Young's modulus / planning E", gt=0, le=10)
+    mu: float = Q("1", 1.0, "plant friction coefficient / planning mu", gt=0, le=10)
+    mass: float = Q("1", 1.0, "plant density (mass) / planning density", gt=0, le=10)
+
+
+class Controller(_Strict):
+    """Per-finger PI force controller, designed with python-control on the loop linearised at the
+    thresholds (orchestrator.execution.design_controller). Times on the FMU clock (see README)."""
+
+    rate: Hz = Q("Hz", _DS.rate, "controller rate (the FMU is stepped at execution.step)", gt=0, le=10000)
+    drive_tau: Sec = Q("s", _DR.tau, "finger drive: time constant of the first-order position servo of the fingertip "
+                       "advance", gt=0, le=10)
+    drive_filter: Hz = Q("Hz", _DR.f_filter, "finger drive: cut-off of the FMU's critically damped fingertip filter "
+                         "(its fCrit parameter)", gt=0, le=10000)
+    series: float = Q("1", _DS.series, "design stiffness = series x the contact stiffness at the threshold (the "
+                      "opposing contact in series)", gt=0, le=1)
+    min_gain_margin: float = Q("dB", _DS.min_gm_db, "smallest gain margin of the design loop", ge=0, le=60)
+    min_phase_margin: Deg = Q("deg", _DS.min_pm_deg, "smallest phase margin of the design loop", ge=0, lt=90)
+    bound_gain_margin: float = Q("dB", _DS.bound_gm_db, "smallest gain margin at the stiffness bounds (no series "
+                                 "compliance and E +20 %; E -20 %)", ge=0, le=60)
+    bound_phase_margin: Deg = Q("deg", _DS.bound_pm_deg, "smallest phase margin at the stiffness bounds", ge=0, lt=90)
+    max_crossover: Hz = Q("Hz", _DS.max_crossover_hz, "largest gain crossover (below the object's rigid-body mode "
+                          "between the fingers in the FMU, ~5 Hz)", gt=0, le=1000)
+
+
+class Sensor(_Strict):
+    """Finger force sensor (strain gauges): measured = lag(true normal force) + bias + white noise."""
+
+    noise: Newton = Q("N", _SE.noise, "standard deviation of the white noise per controller sample", ge=0, le=10)
+    bias: Newton = Q("N", _SE.bias, "constant offset (every finger; the fingers under-squeeze by it)", ge=-10, le=10)
+    lag: Sec = Q("s", _SE.tau, "first-order lag time constant", gt=0, le=10)
+    seed: int = Field(_SE.seed, description="seed of the noise generator", ge=0)
+
+
+class Carry(_Strict):
+    """Pick and place after the forces settled: up, across (+x), down. Physical lengths; the FMU runs
+    the physical move's inertial loads in a compressed segment (README, execution)."""
+
+    up: mm = Q("mm", _CP.up * 1e3, "lift height (physical)", gt=0, le=5000)
+    across: mm = Q("mm", _CP.across * 1e3, "horizontal carry (physical)", gt=0, le=5000)
+    peak_acceleration: MPerS2 = Q("m/s2", _CP.a_peak, "physical peak acceleration of every segment (quintic)", gt=0,
+                                  le=100)
+    segment_time: Sec = Q("s", _CP.segment_time, "duration of each emulated segment (FMU clock)", gt=0, le=10)
+    hold: Sec = Q("s", _CP.hold, "pause after each segment (FMU clock)", ge=0, le=10)
+    table_drop: mm = Q("mm", _CP.table_drop * 1e3, "the table is lowered this much during the lift (left behind)",
+                       gt=0, le=100)
+
+
+class Success(_Strict):
+    """What counts as a successful execution."""
+
+    settle_band: float = Q("1", _EO.settle_band, "settled: true forces within this fraction of the "
+                           "thresholds (then the lift starts)", gt=0, lt=1)
+    settle_window: Sec = Q("s", _EO.settle_window, "the forces stay in settle_band this long before the lift",
+                           gt=0, le=10)
+    force_time: Sec = Q("s", _EO.force_time_max, "give up settling after this much force control", gt=0, le=100)
+    carry_band: float = Q("1", _EO.carry_band, "true forces within this fraction of the thresholds during the carry",
+                          gt=0, le=10)
+    slip_tol: mm = Q("mm", _EO.slip_tol * 1e3, "largest accumulated slip of a finger during the carry", gt=0, le=100)
+    drop_tol: mm = Q("mm", _EO.drop_tol * 1e3, "largest motion of the object relative to the fingertips (a drop)",
+                     gt=0, le=100)
+
+
+class Robustness(_Strict):
+    """Reruns of the same plan (thresholds and controller from the planning model) against plants with
+    E, mu and the mass perturbed by -+ each factor, one parameter at a time; optionally the search
+    for the smallest threshold scale surviving the binding cases (mu down, mass up, both)."""
+
+    enabled: bool = Field(False, description="run the robustness table (one execution per case, ~15 s each on the "
+                          "cube)")
+    E: float = Q("1", 0.2, "relative perturbation of E (cases E + and E -); 0: none", ge=0, lt=1)
+    mu: float = Q("1", 0.2, "relative perturbation of mu (cases mu + and mu -); 0: none", ge=0, lt=1)
+    mass: float = Q("1", 0.2, "relative perturbation of the mass (cases mass + and mass -); 0: none", ge=0, lt=1)
+    margin_scales: Optional[tuple[float, ...]] = Field(
+        None, description="threshold scales tried (ascending) for the smallest one that survives mu -, mass + and "
+        "both (three executions per scale); null: no search", json_schema_extra={"unit": "1"})
+
+    @field_validator("margin_scales")
+    @classmethod
+    def _scales(cls, v):
+        if v is not None and (not v or any(not (0 < x <= 20) for x in v)):
+            raise ValueError("margin_scales: a non-empty list of scales in (0, 20]")
+        return v
+
+    @model_validator(mode="after")
+    def _margin_cases(self):
+        if self.margin_scales is not None and not (self.mu or self.mass):
+            raise ValueError("margin_scales: the margin search runs the mu - and mass + cases; mu and mass are both 0")
+        return self
+
+
+class Execution(_Strict):
+    """Emulated execution after the closing (orchestrator.execution): fingers to the initial contacts
+    by position control, force control to the thresholds against the body FMU as the plant, lift,
+    carry and set down; optionally the robustness table. Leave the section out to skip it."""
+
+    enabled: bool = Field(True, description="run the execution (false: keep the section, skip the stage)")
+    thresholds_scale: float = Q("1", 1.0, "force references = the closing's thresholds x this margin", gt=0, le=20)
+    plant: PlantFactors = Field(PlantFactors(), description="the plant relative to the planning model")
+    controller: Controller = Field(Controller(), description="force controller and finger drive")
+    sensor: Sensor = Field(Sensor(), description="force sensor model")
+    carry: Carry = Field(Carry(), description="lift, carry and set down")
+    success: Success = Field(Success(), description="success criteria")
+    robustness: Robustness = Field(Robustness(), description="perturbed plants and threshold margin")
+    step: Sec = Q("s", _EO.dt, "FMU communication step of the execution", gt=0, le=0.01)
+    approach_time: Sec = Q("s", _EO.approach_time, "position-controlled move from the approach start to the contacts",
+                           gt=0, le=10)
+    ramp_time: Sec = Q("s", _EO.ramp_time, "force reference ramp from 0 to the thresholds", gt=0, le=10)
+
+    @model_validator(mode="after")
+    def _rates(self):
+        steps = 1.0 / (self.controller.rate * self.step)
+        if steps < 1 - 1e-9 or abs(steps - round(steps)) > 1e-6:
+            raise ValueError(f"execution.controller.rate ({self.controller.rate:g} Hz) must be the FMU step rate "
+                             f"1/execution.step ({1 / self.step:g} Hz) divided by a whole number")
+        return self
+
+
 class Outputs(_Strict):
     """What a run writes."""
 
@@ -312,6 +443,7 @@ class Scenario(_Strict):
     table: Table = Field(Table(), description="table")
     synthesis: Synthesis = Field(Synthesis(), description="grasp synthesis")
     simulation: Simulation = Field(Simulation(), description="closing co-simulation and lift check")
+    execution: Optional[Execution] = Field(None, description="emulated execution after the closing (leave out to skip)")
     outputs: Outputs = Field(Outputs(), description="outputs")
     stop_after: Literal["synthesis", "pregrasp", "arm", "closing"] = Field(
         "closing", description="last stage to run (synthesis, pregrasp, arm, closing = everything incl. the lift check)")
@@ -641,7 +773,9 @@ object:
 ```
 
 Bundled here: `cube.yaml` (the paper's cube, 162 nodes, the paper's foam E = 4.928 MPa, nu = 0.39;
-its body FMU is the committed `fmus/GraspBodyCube.fmu`, so it runs in about 40 s), `sphere.yaml`,
+its body FMU is the committed `fmus/GraspBodyCube.fmu`; with the emulated execution it runs in
+about a minute), `cube_execute.yaml` (the same with the robustness table and the threshold-margin
+search of the execution, about 4 minutes), `sphere.yaml`,
 `cylinder.yaml` (with `hand_reach`, its body FMU is built on the first run), `trilobe.yaml` (a
 user mesh with a flat base, `meshes/trilobe.stl`; its body FMU is built on the first run),
 `peanut.yaml` (a rounded user mesh, `meshes/peanut.stl`, up to the arm stage: the mass-spring
@@ -710,6 +844,25 @@ scenario is one coarse task. The results are the same (same inputs, same determi
 The body FMU's finger f takes synthesis contact f (`synthesis.points_mm[f]`); hand finger k+1
 takes synthesis contact `pregrasp.assignment[k]`. `closing.thresholds_N` is in contact order,
 `closing.thresholds_by_hand_finger_N` in hand-finger order.
+
+## Execution
+
+An `execution` section (leave it out to skip the stage) emulates the execution of the plan after a
+closing that reached static equilibrium (`orchestrator.execution`; README, "Execution in
+simulation"): the fingers reach the contacts by position control, per-finger PI force controllers
+(designed at the thresholds, `controller`) close against the body FMU as the plant (material x
+`plant` factors) with the `sensor` model until the forces settle, then the hand lifts, carries and
+sets the object down (`carry`); `success` holds the criteria. `robustness.enabled` reruns the same
+plan against plants with E, mu and the mass perturbed (+- each factor), and
+`robustness.margin_scales` searches the smallest threshold scale that survives friction down, mass
+up and both. The controller settings are checked before any stage runs (a design that cannot meet
+the margin minimums is a user error). Results: `summary.json` section `execution` (success and
+reason, settle errors, slip, controller gains and margins, robustness passed/failed, margin,
+timings), `execution_trace.csv`/`.parquet` (reference, measured and true force per finger, object
+slip), `execution_report.json`, `execution_forces.png`, `controller_design.png`, `robustness.csv`
+/ `.md`, `threshold_margin.csv`. An execution that fails with an error keeps the closing's results:
+`status: execution_error`, the reason in the summary, exit code 1 (and `softgrasp batch` runs it
+again). An unsuccessful execution (a drop, a slip) is a result: exit code 0.
 
 ## Result files
 

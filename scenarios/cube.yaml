@@ -13,3 +13,15 @@ material:
   E: 4.928 MPa
   nu: 0.39
   mu: 0.5
+# Emulated execution (orchestrator.execution, README "Execution in simulation"): fingers to the
+# contacts by position control, PI force control to the closing's thresholds against the body FMU
+# (the plant), lift 200 mm, carry 300 mm, set down; about 15 s more. The robustness table (E, mu
+# and mass +-20 %) and the threshold-margin search run in cube_execute.yaml (about 3 min more).
+execution:
+  thresholds_scale: 1.0
+  plant: {E: 1.0, mu: 1.0, mass: 1.0}
+  controller: {rate: 200 Hz, drive_tau: 50 ms, min_gain_margin: 10, min_phase_margin: 55 deg}
+  sensor: {noise: 2 mN, bias: 3 mN, lag: 10 ms, seed: 0}
+  carry: {up: 200 mm, across: 300 mm, peak_acceleration: 2 m/s^2}
+  success: {settle_band: 0.05, carry_band: 0.25, slip_tol: 2 mm, drop_tol: 2 mm}
+  robustness: {enabled: false}

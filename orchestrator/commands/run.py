@@ -1,9 +1,11 @@
 """`softgrasp run SCENARIO.yaml`: the whole pipeline of one scenario, written to results/<name>/.
 
 Stages: mesh -> synthesis (Algorithm 1) -> hand pregrasp (Algorithm 2) -> arm IK and approach
-trajectory -> closing co-simulation and lift check (see :mod:`orchestrator.pipeline`). Exit codes:
-0 done (stable or not: see summary.json), 1 no static equilibrium (the result directory holds the
-best state and the traces), 2 a user error (one line naming the file and the field; nothing written).
+trajectory -> closing co-simulation and lift check -> with an ``execution`` section, the emulated
+force-controlled execution (see :mod:`orchestrator.pipeline`). Exit codes: 0 done (stable or not,
+executed or not: see summary.json), 1 no static equilibrium (the result directory holds the best state
+and the traces) or the execution failed with an error (the closing's results are written), 2 a user
+error (one line naming the file and the field; nothing written).
 """
 
 from __future__ import annotations
@@ -51,9 +53,28 @@ def run(args) -> int:
         print(f"closing: thresholds {', '.join(f'{v:.3f}' for v in c['thresholds_N'])} N, "
               + (f"equilibrium at {c['equilibrium_time_s']:.3f} s" if c["equilibrium"] else "NO equilibrium"))
         print(f"lift check: {'stable' if c['stable'] else 'NOT stable'}: {c['reason']}")
+    if "execution" in s:
+        e = s["execution"]
+        if e["status"] == "done":
+            k = e["controller"]
+            print(f"controller: PI at {k['rate_hz']:g} Hz, GM {k['gain_margin_db']:.1f} dB, PM {k['phase_margin_deg']:.0f} deg, "
+                  f"crossover {k['crossover_hz']:.2f} Hz, bandwidth {k['bandwidth_hz']:.2f} Hz, settling {k['settling_time_s']:.3f} s")
+        print(f"execution: {'SUCCESS' if e['success'] else 'FAILED'}: {e['reason']}")
+        rob = e.get("robustness")
+        if rob:
+            print(f"robustness: {rob['passed']}/{rob['cases']} cases succeed" + (f" (failed: {', '.join(rob['failed'])})" if rob["failed"] else ""))
+        m = e.get("threshold_margin")
+        if m:
+            print(f"threshold margin: smallest scale surviving {', '.join(m['cases'])}: {m['smallest_scale']} "
+                  f"(tried {m['scales_tried']})")
     print(f"wrote {rep.out_dir}/ ({', '.join(s['files'])}) in {s['timings_s']['total']:.1f} s")
     if rep.status == "no_equilibrium":
         print(f"softgrasp run: error: {scn.source}: simulation.end_time: the closing reached no static equilibrium "
               f"within {scn.simulation.end_time:g} s; the best state and the traces are in {rep.out_dir}", file=sys.stderr)
+        return 1
+    if rep.status == "execution_error":
+        print(f"softgrasp run: error: {scn.source}: execution: {s['execution']['reason']}"
+              + (f" ({s['execution']['write_error']})" if s["execution"].get("write_error") else "")
+              + f"; the closing's results are in {rep.out_dir}", file=sys.stderr)
         return 1
     return 0

@@ -147,39 +147,6 @@ def _quality_json(q):
             "cone_edges": q.n_edges, "torque_length_mm": q.torque_length_m * 1e3}
 
 
-def _plot(path: Path, obj: ObjectPoints, res) -> None:
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    p = obj.points * 1e3
-    t = res.points * 1e3
-    fig = plt.figure(figsize=(6.4, 6.0))
-    ax = fig.add_subplot(projection="3d")
-    ax.scatter(*p.T, s=4, c="0.6", depthshade=False, label=f"surface points ({len(p)})")
-    tri = np.vstack([t, t[:1]])
-    ax.plot(*tri.T, c="tab:red", lw=2, label=f"grasp triangle (Q1 = {res.q1:.3f})")
-    ax.scatter(*t.T, s=40, c="tab:red", depthshade=False)
-    ax.scatter(*(res.centroid * 1e3), s=50, c="tab:blue", marker="^", depthshade=False,
-               label=f"centroid C_T (Q2 = {res.q2 * 1e3:.3f} mm)")
-    ax.scatter(*(res.com * 1e3), s=50, c="k", marker="x", depthshade=False, label="centre of mass C_O")
-    lo, hi = p.min(axis=0), p.max(axis=0)
-    mid, half = (lo + hi) / 2, (hi - lo).max() / 2
-    ax.set_xlim(mid[0] - half, mid[0] + half)
-    ax.set_ylim(mid[1] - half, mid[1] + half)
-    ax.set_zlim(mid[2] - half, mid[2] + half)
-    ax.set_box_aspect((1, 1, 1))
-    ax.set_xlabel("x (mm)")
-    ax.set_ylabel("y (mm)")
-    ax.set_zlabel("z (mm)")
-    ax.set_title(f"Initial grasp: {obj.label}")
-    ax.legend(loc="upper left", fontsize=8)
-    fig.tight_layout()
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
-
-
 def run(args) -> int:
     from rich.console import Console
     from rich.table import Table
@@ -278,7 +245,9 @@ def run(args) -> int:
         (out / "synth.json").write_text(json.dumps(doc, indent=1))
         wrote = [str(out / "synth.json")]
         if not args.no_plot:
-            _plot(out / "synth.png", obj, res)
+            from ..synthesis_plot import plot_grasp
+
+            plot_grasp(out / "synth.png", obj.points, res, obj.label)
             wrote.append(str(out / "synth.png"))
         console.print("wrote " + ", ".join(wrote))
     return 0
