@@ -1,36 +1,34 @@
 """Emulated execution (issue 8) on the paper's cube: controller design, force-controlled closing to the
 planned thresholds, lift and carry, and a plant with friction halved.
 
-FMU runs (two executions, 20-60 s of wall time each on 2 shared cores)
-are shared through module fixtures.
+The plan is an actual closing of the cube (the session fixture ``cube_closing`` of tests/conftest.py,
+about 35 s); the two executions (15-20 s of wall time each on 2 shared cores) are shared through
+module fixtures.
 """
 
 import numpy as np
 import pytest
 
-from orchestrator.closing import body_fmu, paper_grasp
+from conftest import CUBE_PLANNING
 from orchestrator.errors import InputError
-from orchestrator.execution import (DesignSpec, ExecutionOptions, contact_stiffness, design_controller,
-                                    design_step_response, execute, perturbed)
+from orchestrator.execution import (PERTURBATIONS, WORST_CASES, DesignSpec, ExecutionOptions, contact_stiffness,
+                                    design_controller, design_step_response, execute, perturbation_cases, perturbed,
+                                    worst_cases)
 
-PLANNING = {"rho": 50.0, "mu": 0.5}
-
-
-@pytest.fixture(scope="module")
-def cube():
-    mesh, contacts = paper_grasp("cube")
-    return contacts, body_fmu(mesh, contacts, R=0.01)
-
-
-#: the plan: close_grasp's thresholds for this cube grasp and PLANNING (closing of commit 9617d31, whose
-#: lift check holds the object). Recorded rather than recomputed, so these tests check the execution
-#: and not the closing (tests/test_closing.py does); `softgrasp execute` recomputes them.
-PLANNED_CUBE = np.array([0.6364381, 0.42002675, 0.62417466])
+PLANNING = CUBE_PLANNING
 
 
 @pytest.fixture(scope="module")
-def plan():
-    return PLANNED_CUBE.copy()
+def cube(cube_body):
+    _mesh, contacts, fmu = cube_body
+    return contacts, fmu
+
+
+@pytest.fixture(scope="module")
+def plan(cube_closing):
+    """The planned per-finger thresholds: the closing's static equilibrium that holds the object."""
+    assert cube_closing.equilibrium and cube_closing.stable, cube_closing.reason
+    return np.asarray(cube_closing.thresholds, float).copy()
 
 
 @pytest.fixture(scope="module")
@@ -50,8 +48,9 @@ def half_friction(cube, plan, design):
     return execute(fmu, contacts, plan, PLANNING, perturbed(PLANNING, {"mu": 0.5}), design=design)
 
 
-# ----------------------------------------------------------------------------- design (no FMU)
+# ----------------------------------------------------------------------------- design
 
+#: operating points of the pure contact-law test (any positive forces)
 THRESHOLDS = np.array([0.64, 0.42, 0.62])
 
 
@@ -65,9 +64,10 @@ def test_contact_stiffness_is_the_tangent_of_eq4():
     np.testing.assert_allclose(k, (K * (d + h) ** 1.5 - K * (d - h) ** 1.5) / (2 * h), rtol=1e-5)
 
 
-def test_designed_loop_is_stable_with_margins_above_the_minimums():
+def test_designed_loop_is_stable_with_margins_above_the_minimums(design, plan):
     spec = DesignSpec()
-    d = design_controller(THRESHOLDS, spec=spec)
+    d = design
+    np.testing.assert_array_equal(d.thresholds, plan)
     n = d.nominal
     assert n["stable"] and n["max_pole_radius"] < 1
     assert n["gain_margin_db"] >= spec.min_gm_db
@@ -91,8 +91,8 @@ def test_designed_loop_is_stable_with_margins_above_the_minimums():
     assert pm == pytest.approx(n["phase_margin_deg"], abs=1.0)
 
 
-def test_step_response_meets_the_reported_settling_time():
-    d = design_controller(THRESHOLDS)
+def test_step_response_meets_the_reported_settling_time(design):
+    d = design
     ts = d.nominal["settling_time_s"]
     assert 0 < ts < 1.0
     t, y = design_step_response(d, t_end=10 * ts)
@@ -132,11 +132,31 @@ def test_nominal_forces_settle_at_the_thresholds_and_the_object_is_carried(nomin
     assert set(tr.phase) >= {"approach", "force", "carry", "release"}
 
 
-def test_half_friction_drops_or_slips_and_the_report_says_so(half_friction):
+def _slipping_fraction(res) -> float:
+    """Largest fraction of the force-control and carry time during which a finger slides."""
+    tr = res.trace
+    on = tr.phase.isin(["force", "carry"])
+    return max(float(tr[f"slipping{f}"][on].mean()) for f in range(3))
+
+
+def test_half_friction_drops_or_slips_and_the_report_says_so(half_friction, nominal):
     r = half_friction
+    assert r.plant["mu"] == pytest.approx(0.25)
     assert not r.success
     assert "slip" in r.reason or "drop" in r.reason, r.reason
-    assert r.plant["mu"] == pytest.approx(0.25)
+    # it really slid: a finger slides through much of the force control (the nominal plant sticks), or
+    # the object dropped / a finger slipped past the tolerance during the carry
+    c, o = r.checks, ExecutionOptions()
+    slid = _slipping_fraction(r) > 0.05
+    dropped = bool(c["dropped"]) or (c["finger_slip_mm"] is not None and max(c["finger_slip_mm"]) > o.slip_tol * 1e3)
+    assert slid or dropped, r.reason
+    assert _slipping_fraction(nominal) < 0.05
+
+
+def test_default_cases_are_the_issue_perturbations():
+    assert perturbation_cases() == PERTURBATIONS
+    assert worst_cases() == WORST_CASES
+    assert list(perturbation_cases(E=0.1, mu=0, mass=0, nominal=False)) == ["E +10%", "E -10%"]
 
 
 def test_execution_outputs(nominal, tmp_path):

@@ -1,5 +1,6 @@
-"""End to end on the bundled cube scenario (one real closing, shared by the assertions), determinism,
-and a closing without static equilibrium (best state and traces written, exit code 1)."""
+"""End to end on the bundled cube scenario (one real closing and its emulated execution, shared by the
+assertions), determinism, a closing without static equilibrium (best state and traces written, exit
+code 1), and an execution that fails with an error (closing results kept, reported, exit code 1)."""
 
 import json
 import shutil
@@ -10,7 +11,7 @@ import pandas as pd
 import pytest
 
 from orchestrator.cli import main
-from orchestrator.pipeline import RESULT_FILES, run_scenario
+from orchestrator.pipeline import EXECUTION_FILES, RESULT_FILES, run_scenario
 from orchestrator.scenario import inputs_hash, load_scenario, validate
 
 REPO = Path(__file__).resolve().parent.parent
@@ -32,9 +33,9 @@ def summary(cube_run):
 def test_run_writes_every_result_file(cube_run, summary):
     code, res = cube_run
     assert code == 0
-    for name in RESULT_FILES:
+    for name in RESULT_FILES + EXECUTION_FILES:
         assert (res / name).is_file() and (res / name).stat().st_size > 0, name
-    assert sorted(summary["files"]) == sorted(RESULT_FILES)
+    assert sorted(summary["files"]) == sorted(RESULT_FILES + EXECUTION_FILES)  # cube.yaml has no robustness
     assert not [p for p in res.parent.iterdir() if p.name.startswith(".")], "temporary directory left behind"
     # the copy of the scenario runs again as it is
     again = load_scenario(res / "scenario.yaml")
@@ -62,7 +63,7 @@ def test_summary_is_consistent(cube_run, summary):
     weight = s["object"]["mass_kg"] * 9.81
     assert c["parameters_SI"]["mu"] * th.sum() >= 2.0 * weight * 0.99
     assert c["fmu"]["file"] == "GraspBodyCube.fmu" and c["fmu"]["reused"] is True and len(c["fmu"]["sha256"]) == 64
-    assert {"mesh", "synthesis", "pregrasp", "arm", "fmu", "closing", "total"} <= set(s["timings_s"])
+    assert {"mesh", "synthesis", "pregrasp", "arm", "fmu", "closing", "execution", "total"} <= set(s["timings_s"])
     assert {"softgrasp", "numpy", "fmpy", "pin"} <= set(s["versions"])
     trace = pd.read_parquet(cube_run[1] / "closing_trace.parquet")
     assert set(trace.phase) == {"close", "lift"}
@@ -71,10 +72,92 @@ def test_summary_is_consistent(cube_run, summary):
     assert [at_eq[f"fn{f}"] for f in range(3)] == pytest.approx(c["thresholds_N"], rel=1e-9)
 
 
-def test_same_scenario_twice_gives_identical_thresholds(tmp_path, summary):
-    rep = run_scenario(load_scenario(CUBE), tmp_path, write=False)
+def test_execution_of_the_plan_settles_and_carries(cube_run, summary):
+    """cube.yaml's execution section: the closing's thresholds executed against the body FMU settle
+    within 5 % and the object is carried without slip beyond the tolerance (numbers from the trace)."""
+    s, res = summary, cube_run[1]
+    e = s["execution"]
+    assert e["status"] == "done" and e["success"] is True, e["reason"]
+    scn = load_scenario(CUBE)
+    assert scn.execution is not None and not scn.execution.robustness.enabled
+    th = np.array(s["closing"]["thresholds_N"]) * scn.execution.thresholds_scale
+    np.testing.assert_allclose(e["references_N"], th, rtol=1e-12)
+    crit = e["criteria"]
+    assert crit["settle_band_rel"] == pytest.approx(0.05) and crit["slip_tol_mm"] == pytest.approx(2.0)
+    assert e["controller"]["meets_minimums"] is True
+    assert e["controller"]["gain_margin_db"] >= scn.execution.controller.min_gain_margin
+    assert e["controller"]["phase_margin_deg"] >= scn.execution.controller.min_phase_margin
+    assert e["controller"]["rate_hz"] == pytest.approx(200.0)
+    assert e["plant_SI"]["mu"] == pytest.approx(0.5) and e["plant_factors"] == {"E": 1.0, "mu": 1.0, "rho": 1.0}
+    tr = pd.read_parquet(res / "execution_trace.parquet")
+    assert set(tr.phase) >= {"approach", "force", "carry", "release"}
+    # the true forces over the settle window at the end of force control, within 5 % of the thresholds
+    force = tr[tr.phase == "force"]
+    last = force[force.time > force.time.iloc[-1] - scn.execution.success.settle_window + 1e-9]
+    for f in range(3):
+        assert np.all(np.abs(last[f"fn{f}"] / th[f] - 1) < 0.05), f
+        assert abs(e["settle_error_rel"][f]) < 0.05
+        assert last[f"ref{f}"].iloc[-1] == pytest.approx(th[f])
+        assert np.all(np.abs(last[f"meas{f}"] - last[f"fn{f}"]) < 0.05 * th[f])  # the sensor sees the force
+    # carried: lifted and moved across, the object followed the fingertips
+    carry = tr[tr.phase == "carry"]
+    assert carry.pathz.max() > 0 and carry.pathx.max() > 0
+    tips = sum(carry[[f"c{f}x", f"c{f}y", f"c{f}z"]].to_numpy() for f in range(3)) / 3
+    rel = carry[["comx", "comy", "comz"]].to_numpy() - tips  # the object's COM relative to the fingertips
+    moved = np.linalg.norm(rel - rel[0], axis=1).max() * 1e3  # over the carry and the set-down
+    assert e["object_slip_max_mm"] <= moved + 1e-9 < crit["drop_tol_mm"]
+    assert e["object_slip_max_mm"] < crit["drop_tol_mm"] and not e["dropped"]
+    assert max(e["finger_slip_mm"]) < crit["slip_tol_mm"]
+    assert max(e["carry_force_dev_rel"]) < crit["carry_band_rel"]
+    assert e["robustness"] is None and e["threshold_margin"] is None
+    assert s["timings_s"]["execution"] == e["timings_s"]["execution"] > 0
+    rep = json.loads((res / "execution_report.json").read_text())
+    assert rep["summary"]["success"] is True and rep["controller"]["meets_minimums"] is True
+    assert rep["controller"]["thresholds_N"] == pytest.approx(e["references_N"])
+
+
+@pytest.fixture(scope="module")
+def closing_only(tmp_path_factory):
+    """cube.yaml without its execution section, run again (not written): a second real closing."""
+    scn = load_scenario(CUBE).model_copy(update={"execution": None})
+    return scn, run_scenario(scn, tmp_path_factory.mktemp("again"), write=False)
+
+
+def test_same_scenario_twice_gives_identical_thresholds(closing_only, summary):
+    _scn, rep = closing_only
+    assert "execution" not in rep.summary and "execution" not in rep.summary["timings_s"]
     assert rep.summary["closing"]["thresholds_N"] == summary["closing"]["thresholds_N"]
     assert rep.summary["closing"]["equilibrium_time_s"] == summary["closing"]["equilibrium_time_s"]
+
+
+def test_an_execution_error_is_reported_and_the_closing_results_kept(closing_only, tmp_path, capsys, monkeypatch):
+    """The execution stage raising (here: a broken plant FMU, simulated) after a real closing: exit code 1,
+    one line naming the scenario and the execution, summary status execution_error with the reason,
+    the closing's files written, and a batch would run it again."""
+    from orchestrator import pipeline as P
+    from orchestrator.batch import is_complete
+
+    _scn, rep = closing_only
+    monkeypatch.setattr(P, "run_closing", lambda *a, **k: rep.stages["closing"])  # the closing already run
+
+    def broken(*a, **k):
+        raise RuntimeError("plant FMU step failed at t = 0.42 s")
+
+    monkeypatch.setattr(P, "run_execution_stage", broken)
+    code = main(["run", str(CUBE), "--out", str(tmp_path), "--quiet"])
+    err = capsys.readouterr().err.strip()
+    assert code == 1
+    assert len(err.splitlines()) == 1 and str(CUBE) in err and "execution" in err and "plant FMU step failed" in err
+    res = tmp_path / "cube"
+    s = json.loads((res / "summary.json").read_text())
+    assert s["status"] == "execution_error" and s["complete"] is True
+    assert s["execution"]["status"] == "error" and s["execution"]["success"] is False
+    assert "RuntimeError: plant FMU step failed" in s["execution"]["reason"]
+    assert s["closing"]["thresholds_N"] == rep.summary["closing"]["thresholds_N"]
+    assert sorted(s["files"]) == sorted(RESULT_FILES)
+    assert all((res / f).is_file() for f in RESULT_FILES)
+    assert "execution" in s["timings_s"]
+    assert is_complete(res, s["inputs_sha256"]) is None  # rerun by softgrasp batch
 
 
 def test_no_equilibrium_reports_best_state_and_traces(tmp_path, capsys):
@@ -92,6 +175,9 @@ def test_no_equilibrium_reports_best_state_and_traces(tmp_path, capsys):
     assert c["equilibrium"] is False and c["equilibrium_time_s"] is None and c["stable"] is False
     assert "no static equilibrium" in c["reason"] and c["residuals"]
     assert (res / "closing_trace.csv").is_file() and (res / "closing.png").is_file()
+    # cube.yaml's execution section: not run without thresholds, and the summary says so
+    assert s["execution"]["status"] == "skipped" and "no static equilibrium" in s["execution"]["reason"]
+    assert not (res / "execution_trace.csv").exists()
     trace = pd.read_csv(res / "closing_trace.csv")
     assert trace.time.iloc[-1] == pytest.approx(0.3, abs=2e-3)
 

@@ -78,6 +78,59 @@ def test_inputs_hash_ignores_outputs_and_follows_files(tmp_path):
     assert inputs_hash(validate(doc, source=str(tmp_path / "x.yaml"))) != h1
 
 
+def test_inputs_hash_follows_the_execution_section():
+    """softgrasp batch resumes by this hash: adding or changing the execution section reruns."""
+    base = {"name": "h", "object": {"shape": "cube", "dimensions": {"edge": 80}}}
+    hashes = [inputs_hash(validate({**base, **extra})) for extra in (
+        {}, {"execution": {}}, {"execution": {"sensor": {"seed": 1}}}, {"execution": {"robustness": {"enabled": True}}},
+        {"execution": {"enabled": False}})]
+    assert len(set(hashes)) == len(hashes)
+    assert inputs_hash(validate({**base, "execution": {"sensor": {"noise": "2 mN"}}})) == hashes[1]  # the default
+
+
+def test_execution_defaults_are_the_execution_modules():
+    """The schema's execution defaults give orchestrator.execution's own defaults (FMU damping from the
+    scenario's material, as the closing's)."""
+    import dataclasses
+
+    from orchestrator.execution import CarryPath, DesignSpec, DriveModel, ExecutionOptions, SensorModel
+    from orchestrator.pipeline import execution_settings
+
+    scn = validate({**yaml_cube(), "execution": {}})
+    kw = execution_settings(scn)
+    assert kw["drive"] == DriveModel() and kw["sensor"] == SensorModel() and kw["spec"] == DesignSpec()
+    assert kw["path"] == CarryPath()
+    assert kw["options"].gamma == scn.material.gamma and kw["options"].ct == scn.material.c_t
+    assert dataclasses.replace(kw["options"], gamma=ExecutionOptions().gamma, ct=ExecutionOptions().ct) == ExecutionOptions()
+    assert kw["plant_factors"] == {"E": 1.0, "mu": 1.0, "rho": 1.0} and kw["scale"] == 1.0
+    assert kw["robustness_cases"] is False and kw["margin_scales"] is None
+    # the issue's values, in the user's units
+    e = scn.execution
+    assert (e.controller.rate, e.controller.drive_tau) == (200.0, 0.05)
+    assert (e.sensor.noise, e.sensor.bias, e.sensor.lag) == (0.002, 0.003, 0.01)
+    assert (e.carry.up, e.carry.across) == (200.0, 300.0)
+    rob = execution_settings(validate({**yaml_cube(), "execution": {"robustness": {"enabled": True, "E": 0,
+                                                                                  "margin_scales": [1, 1.5]}}}))
+    assert list(rob["robustness_cases"]) == ["nominal", "mu +20%", "mu -20%", "mass +20%", "mass -20%"]
+    assert rob["margin_scales"] == (1.0, 1.5) and list(rob["margin_cases"]) == ["mu -20%", "mass +20%",
+                                                                                 "mu -20% & mass +20%"]
+
+
+def yaml_cube() -> dict:
+    import yaml
+
+    return yaml.safe_load(CUBE)
+
+
+@pytest.mark.parametrize("controller, words", [
+    ("{max_crossover: 0.001 Hz}", "no PI gains meet the margins"),
+    ("{bound_phase_margin: 89 deg}", "misses the minimums at the stiffness bounds"),
+])
+def test_an_impossible_controller_is_refused_before_any_stage(tmp_path, capsys, controller, words):
+    err = _run_error(tmp_path, capsys, CUBE + f"execution:\n  controller: {controller}\n")
+    assert ": execution.controller: " in err and words in err
+
+
 def test_material_file_from_identify(tmp_path):
     (tmp_path / "material.yaml").write_text("name: foam\nE_Pa: 3.5e6\nnu: 0.35\nbeta: 2.0\n")
     from orchestrator.scenario import material_values
@@ -118,6 +171,12 @@ def _run_error(tmp_path, capsys, text: str | None, *, name="bad.yaml", extra=())
     (CUBE.replace("edge: 80 mm", "edge: -80 mm"), "object.dimensions.edge", "greater than 0"),
     ("name: x\nobject:\n  mesh: meshes/nothing.stl\n", "object.mesh", "mesh file not found"),
     (CUBE + "simulation:\n  solver: ME\n", "simulation.solver", "'CS'"),
+    (CUBE + "execution:\n  sensor: {lag: -1 ms}\n", "execution.sensor.lag", "greater than 0"),
+    (CUBE + "execution:\n  controler: {rate: 200 Hz}\n", "execution.controler", "did you mean 'execution.controller'"),
+    (CUBE + "execution:\n  controller: {rate: 300 Hz}\n", "execution", "divided by a whole number"),
+    (CUBE + "execution:\n  carry: {up: 2 kg}\n", "execution.carry.up", "does not convert to 'mm'"),
+    (CUBE + "execution:\n  plant: {mu: 0}\n", "execution.plant.mu", "greater than 0"),
+    (CUBE + "execution:\n  robustness: {margin_scales: [0, 1]}\n", "execution.robustness.margin_scales", "(0, 20]"),
 ])
 def test_user_errors(tmp_path, capsys, text, field, words):
     err = _run_error(tmp_path, capsys, text)
