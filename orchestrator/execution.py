@@ -54,11 +54,16 @@ the physical one (a compressed load history, fractions of a millimetre): the sti
 9-10) is rate-independent apart from the damping c_t, so a slip under the physical peak load is a
 slip in the emulation too. Physical path lengths and durations are reported alongside.
 
-**Measured** (cube, rho 50 kg/m3, mu 0.5, thresholds 0.636/0.420/0.624 N): nominal plant carried
-(forces within 2.1 % of the thresholds after 0.60 s of force control, carry deviation 16 %, object
-slip 0.03 mm); E +-20 %, mu +20 %, mass +-20 % carried; mu -20 % dropped; friction halved slides
-during the closing. Scaling all thresholds: x1.5 holds the object under mu -20 %, mass +20 % and both
-(slip < 2 mm) but finger 2's force swings 26-46 % during the carry; x2.5 passes every criterion.
+**Measured** (the cube of ``scenarios/cube_execute.yaml``: rho 50 kg/m3, mu 0.5, the closing's
+thresholds 1.221/0.764/1.198 N): nominal plant carried (forces settled to +0.4/-1.9/+0.0 % of the
+thresholds after 0.61 s of force control, within 5.9 % during the carry, object slip 0.023 mm); E,
+mu and mass +-20 % (one at a time) carried, mu -20 % with a 22.8 % force swing; friction halved slides
+during the force control and never settles. Scaling all thresholds against mu -20 %, mass +20 % and
+both: x0.5 drops the object, x0.75 and x1.0 hold it but finger 2's force leaves the 25 % band under
+the combined case, x1.25 passes every criterion.
+
+**In the scenario pipeline**: :func:`run_execution` is the ``execution`` stage of ``softgrasp run``
+(``orchestrator.pipeline.run_execution_stage``, settings from the scenario's ``execution`` section).
 """
 
 from __future__ import annotations
