@@ -434,7 +434,8 @@ def run_scenario(scn: Scenario, out_root: str | Path | None = None, *, progress:
         timings[stage] = round(time.perf_counter() - t, 3)
         return out
 
-    check_execution(scn)
+    if scn.execution is not None and scn.execution.enabled:
+        timed("execution_check", check_execution, scn)  # the controller's design, before any stage
     obj = timed("mesh", prepare_object, scn)
     syn = timed("synthesis", synthesize_grasp, scn, obj)
     stages: dict = {"object": obj, "synthesis": syn}
