@@ -8,7 +8,9 @@ contact normals, or the hand kinematics' paths) and steps the FMU:
 1. **approach**: each fingertip moves toward its contact at ``approach_speed`` until it touches;
 2. **iterative closing** (the paper's): finger commands are held until *static equilibrium*
    (below); if the grasp cannot yet hold the object's weight with a safety factor
-   (:func:`holding_capacity` ``< safety * m * g``), the fingers close by one more increment (a damped
+   (:func:`holding_capacity` ``< safety * m * g``, with forces and torques balanced and the normal
+   forces allowed to redistribute below their present values, as they do when the table goes and
+   the object settles in the hand), the fingers close by one more increment (a damped
    Newton step on the penetration, fn ~ delta^1.5, between ``min_increment`` and ``max_increment``,
    at a force-limited speed ``v = squeeze_speed * max(0, 1 - fn / force_cap)``) and settle again;
 3. the contact forces of the first equilibrium that holds the weight are the per-finger thresholds.
@@ -42,6 +44,7 @@ from . import modelgen
 from .cosim import CoSimulation, FMUModel
 from .errors import SoftGraspError
 from .fmu_build import REPO_ROOT, build_fmu, build_info
+from .grasp_quality import holding_capacity
 from .massspring import Network, calibrate_alpha
 
 CACHE_DIR = REPO_ROOT / ".cache" / "fmus"
@@ -328,7 +331,7 @@ def close_grasp(fmu: BodyFMU, contacts: GraspContacts, parameters: dict, options
                 normals = np.array([[out[f"n{f}{ax}"] for ax in "xyz"] for f in range(3)])
                 tips = np.array([[out[f"c{f}{ax}"] for ax in "xyz"] for f in range(3)])
                 com = np.array([out[f"com{ax}"] for ax in "xyz"])
-                capacity = holding_capacity(fn, normals, mu, points=tips - R * normals, com=com)
+                capacity = holding_capacity(fn, normals, mu, points=tips - R * normals, com=com, at_most=True)
                 at_max_depth = any(s[f] - s_touch[f] >= o.max_depth for f in range(3))
                 if capacity >= goal or at_max_depth:
                     eq_time = sim.time
@@ -405,22 +408,24 @@ def _equilibrium(tr: pd.DataFrame, weight: float, radius: float, o: ClosingOptio
 
 # ----------------------------------------------------------------------------- the paper's objects
 
-# The cylinder's body FMU is not committed: its co-simulation is far too slow (the explicit solver
-# stalls from t = 0; see the closing note), so `--paper-bodies` builds the sphere and the cube only.
-PAPER_FMU_NAMES = {"sphere": "GraspBodySphere", "cube": "GraspBodyCube"}
+PAPER_FMU_NAMES = {"sphere": "GraspBodySphere", "cube": "GraspBodyCube", "cylinder": "GraspBodyCylinder"}
 
 
-def liftable_grasp(mesh, *, q1_max: float = 0.3) -> GraspContacts:
+MIN_HOLDING = 0.25  # weight held per unit normal force (synthesis.SynthesisConstraints.min_holding)
+
+
+def liftable_grasp(mesh, *, q1_max: float = 0.3, mu: float = 0.5, min_holding: float = MIN_HOLDING) -> GraspContacts:
     """Algorithm 1 (paper criterion) on the liftable surface points of ``mesh``, contacts at least
-    12 mm above the table and normals within 30 deg of the grasp plane."""
+    12 mm above the table, normals within 30 deg of the grasp plane, and a triangle that can hold
+    ``min_holding`` times its largest normal force as weight (friction ``mu``, torques balanced)."""
     from .synthesis import SynthesisConstraints, synthesize
 
     points, normals = mesh.surface_points(), mesh.surface_normals()
     idx = liftable_points(points, normals)
     constraints = SynthesisConstraints(z_table=float(points[:, 2].min()), table_margin=0.012,
-                                       max_normal_deviation=math.radians(30))
+                                       max_normal_deviation=math.radians(30), min_holding=min_holding)
     syn = synthesize(points[idx], mesh.center_of_mass(), normals=normals[idx], q1_max=q1_max,
-                     constraints=constraints)
+                     constraints=constraints, mu=mu)
     chosen = idx[list(syn.indices)]
     return GraspContacts(points[chosen], normals[chosen])
 
@@ -441,48 +446,6 @@ def liftable_points(points: np.ndarray, normals: np.ndarray, max_tilt: float = m
     instead of holding it by friction: for a lift only near-horizontal normals are useful
     (a pre-selection of the paper's point set Omega)."""
     return np.flatnonzero(np.abs(normals[:, 2]) <= math.sin(max_tilt))
-
-
-def holding_capacity(fn: np.ndarray, normals: np.ndarray, mu: float, n_edges: int = 8,
-                     points: np.ndarray | None = None, com: np.ndarray | None = None) -> float:
-    """Largest weight (N) the three contacts can hold against gravity at their present normal forces.
-
-    Each contact force is ``fn_f`` along the inward normal plus a friction force inside the Coulomb
-    cone (an ``n_edges`` pyramid); the fingers must then balance the weight W (along -z) with their
-    horizontal components cancelling and, given the contact ``points`` and the centre of mass
-    ``com``, their torques about the centre of mass too. A linear programme (scipy's HiGHS)
-    maximises W. ``normals``: (3, 3) outward unit normals.
-    """
-    from scipy.optimize import linprog
-
-    fn = np.asarray(fn, float)
-    if np.all(fn <= 0):
-        return 0.0
-    cols = []
-    for f in range(3):
-        n = np.asarray(normals[f], float)
-        n = n / max(np.linalg.norm(n), 1e-12)
-        u = np.cross(n, [1.0, 0.0, 0.0] if abs(n[0]) < 0.9 else [0.0, 1.0, 0.0])
-        u /= np.linalg.norm(u)
-        v = np.cross(n, u)
-        for k in range(n_edges):
-            a = 2 * math.pi * k / n_edges
-            cols.append((f, -n + mu * (math.cos(a) * u + math.sin(a) * v)))
-    nvar = len(cols) + 1  # the lambdas, then W
-    torques = points is not None and com is not None
-    A_eq = np.zeros((9 if torques else 6, nvar))
-    b_eq = np.zeros(len(A_eq))
-    for j, (f, d) in enumerate(cols):
-        A_eq[:3, j] = d              # sum of contact forces on the object ...
-        A_eq[3 + f, j] = 1.0         # ... with the normal force of contact f fixed
-        if torques:                  # ... and no torque about the centre of mass
-            A_eq[6:, j] = np.cross(np.asarray(points[f], float) - np.asarray(com, float), d)
-    A_eq[2, -1] = -1.0               # ... equals +W along z (holding the weight)
-    b_eq[3:6] = np.maximum(fn, 0.0)
-    c = np.zeros(nvar)
-    c[-1] = -1.0
-    res = linprog(c, A_eq=A_eq, b_eq=b_eq, bounds=[(0, None)] * nvar, method="highs")
-    return float(res.x[-1]) if res.status == 0 else 0.0
 
 
 def build_paper_body(name: str, out_dir: Path = FMU_DIR, *, R: float = 0.01) -> BodyFMU:

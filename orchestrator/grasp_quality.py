@@ -22,12 +22,13 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
+from scipy.optimize import linprog
 from scipy.spatial import ConvexHull, QhullError
 
 from .errors import InputError
 
 __all__ = ["GraspQuality", "primitive_wrenches", "grasp_quality", "epsilon_quality", "epsilon_upper_bound",
-           "EPSILON_BOUND_ANY_GRASP", "epsilon_bound_for_surface"]
+           "EPSILON_BOUND_ANY_GRASP", "epsilon_bound_for_surface", "holding_capacity"]
 
 
 @dataclass(frozen=True)
@@ -200,3 +201,50 @@ def grasp_quality(points, normals_inward, *, mu: float = 0.5, n_edges: int = 8, 
     eps, vol = epsilon_quality(w)
     return GraspQuality(epsilon=eps, gws_volume=vol, force_closure=eps > 0.0, mu=float(mu),
                         n_edges=int(n_edges), torque_length_m=length)
+
+
+def holding_capacity(fn: np.ndarray, normals: np.ndarray, mu: float, n_edges: int = 8,
+                     points: np.ndarray | None = None, com: np.ndarray | None = None, *, at_most: bool = False) -> float:
+    """Largest weight (N) the three contacts can hold against gravity at their present normal forces.
+
+    Each contact force is ``fn_f`` along the inward normal plus a friction force inside the Coulomb
+    cone (an ``n_edges`` pyramid); the fingers must then balance the weight W (along -z) with their
+    horizontal components cancelling and, given the contact ``points`` and the centre of mass
+    ``com``, their torques about the centre of mass too. A linear programme (scipy's HiGHS)
+    maximises W. ``normals``: (3, 3) outward unit normals. ``at_most``: the normal forces may be
+    anything up to ``fn`` instead of exactly ``fn`` (what the contacts could hold once the forces
+    redistribute; with ``fn`` = 1 it measures whether a triangle can be balanced at all).
+    """
+    fn = np.asarray(fn, float)
+    if np.all(fn <= 0):
+        return 0.0
+    cols = []
+    for f in range(3):
+        n = np.asarray(normals[f], float)
+        n = n / max(np.linalg.norm(n), 1e-12)
+        u = np.cross(n, [1.0, 0.0, 0.0] if abs(n[0]) < 0.9 else [0.0, 1.0, 0.0])
+        u /= np.linalg.norm(u)
+        v = np.cross(n, u)
+        for k in range(n_edges):
+            a = 2 * math.pi * k / n_edges
+            cols.append((f, -n + mu * (math.cos(a) * u + math.sin(a) * v)))
+    nvar = len(cols) + 1  # the lambdas, then W
+    torques = points is not None and com is not None
+    A_eq = np.zeros((6 if torques else 3, nvar))
+    A_fn = np.zeros((3, nvar))
+    for j, (f, d) in enumerate(cols):
+        A_eq[:3, j] = d              # sum of contact forces on the object ...
+        A_fn[f, j] = 1.0             # ... with the normal force of contact f fixed (or bounded)
+        if torques:                  # ... and no torque about the centre of mass
+            A_eq[3:, j] = np.cross(np.asarray(points[f], float) - np.asarray(com, float), d)
+    A_eq[2, -1] = -1.0               # ... equals +W along z (holding the weight)
+    b_eq = np.zeros(len(A_eq))
+    fn_rhs = np.maximum(fn, 0.0)
+    c = np.zeros(nvar)
+    c[-1] = -1.0
+    if at_most:
+        res = linprog(c, A_eq=A_eq, b_eq=b_eq, A_ub=A_fn, b_ub=fn_rhs, bounds=[(0, None)] * nvar, method="highs")
+    else:
+        res = linprog(c, A_eq=np.vstack([A_eq, A_fn]), b_eq=np.concatenate([b_eq, fn_rhs]),
+                      bounds=[(0, None)] * nvar, method="highs")
+    return float(res.x[-1]) if res.status == 0 else 0.0

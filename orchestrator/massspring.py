@@ -8,9 +8,9 @@ for tests, and to size numerical parameters (time scales, damping) before an FMU
 Stiffness mapping (documented in README): an edge e of rest length L0 gets
 ``k_e = alpha * E * V_e / L0^2`` with ``V_e`` the sum of V_tet/6 over the tetrahedra sharing the
 edge (van Gelder's energy equivalence). A central-spring network cannot reproduce every elastic
-constant (its Poisson's ratio is fixed by the topology), so ``alpha`` is found per mesh by a virtual
-uniaxial compression of the linearised network (:func:`calibrate_alpha`): the network then has
-Young's modulus E along the loading axis. Poisson's ratio nu enters the contact law (eq. 7).
+constant (its Poisson's ratio is fixed by the topology), so ``alpha`` is found per mesh from the
+energy of the linearised network in uniaxial stress imposed on its surface (:func:`calibrate_alpha`):
+the network then has Young's modulus E (mean over the three axes). Poisson's ratio nu enters the contact law (eq. 7).
 """
 
 from __future__ import annotations
@@ -38,6 +38,7 @@ class Network:
     edges: np.ndarray       # (E, 2) node pairs, sorted, unique
     edge_volume: np.ndarray  # (E,) volume attributed to each edge, m^3
     node_volume: np.ndarray  # (N,) volume lumped on each node, m^3
+    boundary: np.ndarray | None = None  # (B,) nodes on the surface (faces of one tetrahedron only)
 
     @classmethod
     def from_tets(cls, nodes: np.ndarray, tets: np.ndarray) -> "Network":
@@ -48,7 +49,10 @@ class Network:
         edges, inverse = np.unique(pairs, axis=0, return_inverse=True)
         edge_volume = np.bincount(inverse.ravel(), weights=np.repeat(vol / 6.0, 6), minlength=len(edges))
         node_volume = np.bincount(tets.ravel(), weights=np.repeat(vol / 4.0, 4), minlength=len(nodes))
-        return cls(np.asarray(nodes, float), edges, edge_volume, node_volume)
+        faces = np.sort(tets[:, [[1, 2, 3], [0, 2, 3], [0, 1, 3], [0, 1, 2]]].reshape(-1, 3), axis=1)
+        unique, count = np.unique(faces, axis=0, return_counts=True)
+        boundary = np.unique(unique[count == 1])
+        return cls(np.asarray(nodes, float), edges, edge_volume, node_volume, boundary)
 
     @property
     def rest_lengths(self) -> np.ndarray:
@@ -127,10 +131,53 @@ def uniaxial_modulus(net: Network, k: np.ndarray, strain: float = 1e-3) -> tuple
     return float(E_eff), float(nu_eff)
 
 
-def calibrate_alpha(net: Network) -> float:
-    """The scalar alpha for which the linearised network's modulus in z compression is E."""
-    E_eff, _ = uniaxial_modulus(net, net.stiffness(1.0, 1.0))
-    return 1.0 / E_eff
+def uniaxial_stress_modulus(net: Network, k: np.ndarray, axis: int = 2, strain: float = 1e-3) -> float:
+    """Young's modulus of the linearised network along ``axis`` from a uniaxial-stress energy.
+
+    Every surface node gets the axial displacement of a homogeneous uniaxial strain,
+    ``u_a = strain * (x_a - mean)``, and is free across it (zero lateral traction, as in uniaxial
+    stress, whose exact continuum solution meets these conditions for any body shape); interior
+    nodes are free; three pins remove the remaining rigid motion. The stored energy
+    ``U = 1/2 u^T K u`` then defines ``E_eff = 2 U / (strain^2 V)``. Unlike a platen test, this is
+    well posed for rounded bodies (a sphere touches a platen at one node).
+    """
+    if net.boundary is None:
+        raise ValueError("the network has no surface: build it with Network.from_tets")
+    x = net.nodes
+    K = net.linear_stiffness_matrix(k).tocsr()
+    ndof = K.shape[0]
+    b, c = [i for i in range(3) if i != axis]
+    surf = net.boundary
+    prescribed = {3 * i + axis: strain * (x[i, axis] - x[surf, axis].mean()) for i in surf}
+    # rigid motion left: translations along b and c, rotation about the axis
+    centre = x[surf][:, [b, c]].mean(axis=0)
+    pin = surf[np.argmin(np.linalg.norm(x[surf][:, [b, c]] - centre, axis=1))]
+    prescribed[3 * pin + b] = 0.0
+    prescribed[3 * pin + c] = 0.0
+    d = x[surf][:, [b, c]] - x[pin, [b, c]]
+    far = int(np.argmax(np.linalg.norm(d, axis=1)))
+    # a rotation about the axis moves `far` along (-d_c, d_b): pin its larger component
+    prescribed[3 * surf[far] + (b if abs(d[far, 1]) >= abs(d[far, 0]) else c)] = 0.0
+    fixed = np.array(sorted(prescribed))
+    free = np.setdiff1d(np.arange(ndof), fixed)
+    u = np.zeros(ndof)
+    u[fixed] = [prescribed[f] for f in fixed]
+    u[free] = spla.spsolve(K[free][:, free].tocsc(), -K[free][:, fixed] @ u[fixed])
+    energy = 0.5 * u @ (K @ u)
+    return float(2 * energy / (strain**2 * net.node_volume.sum()))
+
+
+def calibrate_alpha(net: Network, axes: tuple[int, ...] = (0, 1, 2)) -> float:
+    """The scalar alpha for which the linearised network's Young's modulus is E, averaged over ``axes``.
+
+    Uses :func:`uniaxial_stress_modulus` (uniaxial stress imposed on the whole surface), so any closed
+    mesh calibrates, whatever its shape; tests check that a cube of the calibrated network compressed
+    between rigid frictionless platens (:func:`uniaxial_modulus`, a different boundary-value problem)
+    has modulus E within 15 %.
+    """
+    k = net.stiffness(1.0, 1.0)
+    moduli = [uniaxial_stress_modulus(net, k, axis=a) for a in axes]
+    return 1.0 / float(np.mean(moduli))
 
 
 def lattice_box(n: tuple[int, int, int], size: tuple[float, float, float]) -> tuple[np.ndarray, np.ndarray]:

@@ -79,7 +79,7 @@ def compression_specimen(shape: str, cells: int = 3, width: float = 0.04, height
     unit = Network.from_tets(nodes, tets)
     scaled = Network.from_tets(nodes * np.array([width, width, height]), tets)
     name = "CompressionTest" + shape.capitalize()
-    alpha = calibrate_alpha(scaled)
+    alpha = calibrate_alpha(scaled, axes=(2,))  # loaded along z only
     if shape == "cylinder":
         # the mapped lattice is a polygonal prism a few % smaller than the cylinder: calibrate so the
         # platen force is that of a true cylinder of the given diameter with modulus E

@@ -32,7 +32,7 @@ from scipy.spatial import cKDTree
 
 from .errors import InputError
 from .grasp_quality import (GraspQuality, epsilon_bound_for_surface, epsilon_quality, epsilon_upper_bound,
-                            grasp_quality, primitive_wrenches)
+                            grasp_quality, holding_capacity, primitive_wrenches)
 
 __all__ = [
     "SynthesisConstraints", "Weights", "Candidate", "GraspSynthesis", "SearchStats",
@@ -49,13 +49,19 @@ class SynthesisConstraints:
     """Filters on candidate triangles (SI). ``z_table`` (m): contacts need ``z > z_table + table_margin``;
     ``max_side`` (m): longest triangle side; ``max_normal_deviation`` (rad): largest angle between each
     contact's normal and the triangle plane (needs normals); ``reach``: ``reach(points (3, 3) m) -> bool``,
-    evaluated lazily on ranked candidates only (it is not counted in ``n_psi``)."""
+    evaluated lazily on ranked candidates only (it is not counted in ``n_psi``); ``min_holding``
+    (dimensionless, needs normals): the largest weight the three contacts can hold against gravity,
+    with normal forces of at most 1 each, friction ``mu`` and torques balanced about the centre of
+    mass (:func:`orchestrator.grasp_quality.holding_capacity`), must reach this; lazy like ``reach``.
+    Algorithm 1 looks at geometry only: a triangle on a cylinder with contacts at different heights
+    can be near-equilateral and centred yet unable to hold the object off the table."""
 
     z_table: float | None = None
     table_margin: float = 0.0
     max_side: float | None = None
     max_normal_deviation: float | None = None
     reach: Callable[[np.ndarray], bool] | None = None
+    min_holding: float | None = None
 
 
 @dataclass(frozen=True)
@@ -202,6 +208,11 @@ def _validate(points, com, normals, q1_max, criterion, weights, constraints, mu,
             raise InputError("needs surface normals", field="constraints.max_normal_deviation")
     if k.reach is not None and not callable(k.reach):
         raise InputError("must be a callable reach(points) -> bool", field="constraints.reach")
+    if k.min_holding is not None:
+        if not (np.isfinite(k.min_holding) and k.min_holding >= 0):
+            raise InputError(f"must be a number >= 0, got {k.min_holding}", field="constraints.min_holding")
+        if N is None:
+            raise InputError("needs surface normals", field="constraints.min_holding")
     if not (np.isfinite(mu) and mu >= 0):
         raise InputError(f"must be >= 0, got {mu}", field="mu")
     if int(n_edges) < 3:
@@ -481,6 +492,7 @@ def _rank(prob: _Problem, tri: np.ndarray, q1: np.ndarray, q2: np.ndarray, need:
     cover_key = q2_cover if prob.criterion == "paper" else w.w_q2 * q2_cover / L
     use_eps = prob.criterion == "weighted" and w.w_eps > 0
     reach = prob.constraints.reach
+    holding = prob.constraints.min_holding
     chosen: list[Candidate] = []
     if use_eps:
         ub = epsilon_upper_bound(prob.P[tri], -prob.normals[tri], mu=prob.mu, center=prob.com,
@@ -501,6 +513,8 @@ def _rank(prob: _Problem, tri: np.ndarray, q1: np.ndarray, q2: np.ndarray, need:
         idx = tuple(int(x) for x in tri[o])
         if reach is not None and not bool(reach(prob.P[list(idx)].copy())):
             continue
+        if holding is not None and _holding(prob, idx) < holding:
+            continue
         eps = None
         score = float(key[o])
         if use_eps:
@@ -519,6 +533,12 @@ def _rank(prob: _Problem, tri: np.ndarray, q1: np.ndarray, q2: np.ndarray, need:
         certified = True
     gap = 0.0 if certified else max(0.0, chosen[0].score - floor)
     return chosen, certified, gap
+
+
+def _holding(prob: _Problem, idx) -> float:
+    i = list(idx)
+    return holding_capacity(np.ones(3), prob.normals[i], prob.mu, n_edges=prob.n_edges, points=prob.P[i], com=prob.com,
+                            at_most=True)
 
 
 def _epsilon(prob: _Problem, idx) -> float:

@@ -111,6 +111,14 @@ def test_holding_capacity_against_hand_computed_cases():
     assert holding_capacity(np.array([1.0, 1.0, 0.2]), top, 0.5) == pytest.approx(0.8, rel=1e-6)
     # unbalanced horizontal forces cannot be held with too little friction
     assert holding_capacity(np.array([1.0, 0.0, 0.0]), side, 0.5) == 0.0
+    # 1 N on the top face cancels what the side pair holds; when forces may redistribute (at most
+    # 1 N each) the top contact lets go and the pair holds 1 N
+    assert holding_capacity(np.ones(3), top, 0.5) == pytest.approx(0.0, abs=1e-9)
+    assert holding_capacity(np.ones(3), top, 0.5, at_most=True) == pytest.approx(1.0, rel=1e-6)
+    # torques: two opposed contacts 20 mm above the centre of mass hold the weight the same (the
+    # friction forces' torque about the COM is balanced by the pair), a single side does not
+    pts = np.array([[0.04, 0, 0.02], [-0.04, 0, 0.02], [0, 0.04, 0.0]])
+    assert holding_capacity(np.array([1.0, 1.0, 0.0]), side, 0.5, points=pts, com=np.zeros(3)) == pytest.approx(1.0, rel=1e-6)
 
 
 def test_liftable_points_keep_near_horizontal_normals():
@@ -118,3 +126,29 @@ def test_liftable_points_keep_near_horizontal_normals():
 
     normals = np.array([[1.0, 0, 0], [0, 0, 1.0], [0, np.cos(0.4), np.sin(0.4)], [0, np.cos(0.6), -np.sin(0.6)]])
     assert liftable_points(np.zeros((4, 3)), normals).tolist() == [0, 2]
+
+
+@pytest.mark.parametrize("name", ["sphere", "cylinder"])
+def test_rounded_paper_objects_close_and_hold(name):
+    """The paper's sphere and lying cylinder (their committed body FMUs): static equilibrium with
+    fingers + table + gravity balanced, contacts inside their friction cones, thresholds that hold
+    the weight with the safety factor once forces redistribute, and a lift check that holds. About
+    1-2 min each. (Session 1's platen calibration gave the cylinder negative springs: it stalled.)"""
+    from orchestrator.grasp_quality import holding_capacity
+
+    mesh, contacts = paper_grasp(name)
+    fmu = body_fmu(mesh, contacts, R=0.01)
+    assert fmu.cached and fmu.path.parent.name == "fmus"
+    r = close_grasp(fmu, contacts, {"rho": 50.0, "mu": 0.5}, ClosingOptions())
+    assert r.equilibrium, r.reason
+    weight = 50.0 * fmu.mass_per_density * G
+    at = r.trace[r.trace.time <= r.equilibrium_time + 1e-12].iloc[-1]
+    assert np.sqrt(at.fNetx**2 + at.fNety**2 + at.fNetz**2) < ClosingOptions().force_tol * weight
+    assert np.all(r.thresholds > 0) and np.all(r.tangential <= 0.5 * r.thresholds + 1e-9)
+    normals = np.array([[at[f"n{f}{ax}"] for ax in "xyz"] for f in range(3)])
+    tips = np.array([[at[f"c{f}{ax}"] for ax in "xyz"] for f in range(3)])
+    com = np.array([at[f"com{ax}"] for ax in "xyz"])
+    cap = holding_capacity(r.thresholds, normals, 0.5, points=tips - 0.01 * normals, com=com, at_most=True)
+    assert cap >= ClosingOptions().safety * weight * 0.99
+    assert r.stable, r.reason
+    assert r.lift_slip.max() < ClosingOptions().slip_tol

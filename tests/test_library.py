@@ -49,12 +49,14 @@ def test_flattened_library_is_one_package():
 
 
 def test_network_calibration_gives_the_modulus():
-    """The calibrated lattice has Young's modulus E in uniaxial compression (linear, frictionless platens)."""
+    """The lattice calibrated in uniaxial stress imposed on its surface has Young's modulus E when
+    compressed between frictionless platens (a different boundary-value problem with the same
+    continuum solution; the lattice is homogeneous, so the two agree closely: measured 5e-6)."""
     nodes, tets = lattice_box((3, 3, 3), (0.04, 0.04, 0.04))
     net = Network.from_tets(nodes, tets)
-    alpha = calibrate_alpha(net)
+    alpha = calibrate_alpha(net, axes=(2,))
     E, _nu = uniaxial_modulus(net, net.stiffness(4.928e6, alpha))
-    assert E == pytest.approx(4.928e6, rel=1e-9)
+    assert E == pytest.approx(4.928e6, rel=1e-3)
 
 
 def test_build_cache_is_reused(tmp_path):

@@ -338,3 +338,50 @@ def test_cli_synth_on_table_keeps_contacts_above_it(tmp_path):
     z_min = min(p[2] for p in doc["object_points_mm"])
     assert all(p[2] > z_min + 5 for p in doc["points_mm"])
     assert doc["constraints"]["table_z_mm"] == pytest.approx(z_min)
+
+
+@settings(max_examples=12, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(kind=st.sampled_from(["sphere", "box"]), n=st.integers(3, 60), seed=st.integers(0, 10**6),
+       min_holding=st.sampled_from([0.1, 0.5, 1.0]))
+def test_min_holding_equals_brute_force_and_holds(kind, n, seed, min_holding):
+    """The lazy holding-capacity filter gives the brute-force answer, and the chosen triangle
+    holds what was asked (checked again with the LP directly)."""
+    from orchestrator.grasp_quality import holding_capacity
+
+    p, com, nrm = _cloud(kind, n, seed)
+    kw = dict(normals=nrm, q1_max=0.4, constraints=SynthesisConstraints(min_holding=min_holding), n_runner_up=2)
+    try:
+        brute = brute_force_synthesis(p, com, **kw)
+    except InputError:
+        with pytest.raises(InputError):
+            synthesize(p, com, count_psi="none", **kw)
+        return
+    fast = synthesize(p, com, count_psi="none", **kw)
+    _same(fast, brute)
+    i = list(fast.indices)
+    assert holding_capacity(np.ones(3), nrm[i], 0.5, points=p[i], com=com, at_most=True) >= min_holding
+
+
+def test_min_holding_rejects_the_cylinder_triangle_that_cannot_lift():
+    """On the paper's lying cylinder, Algorithm 1 alone picks contacts at different heights whose
+    normal forces pitch the object (it can hold 0.026 N per N of normal force: only the table keeps
+    it up); with min_holding the chosen triangle holds at least 0.25 N per N."""
+    from orchestrator.closing import liftable_grasp
+    from orchestrator.grasp_quality import holding_capacity
+    from orchestrator.meshing import paper_object
+
+    mesh = paper_object("cylinder")
+    com = mesh.center_of_mass()
+    plain = liftable_grasp(mesh, min_holding=None)
+    held = liftable_grasp(mesh)
+    cap = [holding_capacity(np.ones(3), g.normals, 0.5, points=g.points, com=com, at_most=True) for g in (plain, held)]
+    assert cap[0] < 0.1 <= 0.25 <= cap[1]
+
+
+def test_min_holding_needs_normals_and_a_number():
+    p, com, _nrm = _cloud("sphere", 20, 1)
+    with pytest.raises(InputError, match="normals"):
+        synthesize(p, com, constraints=SynthesisConstraints(min_holding=0.2))
+    with pytest.raises(InputError) as e:
+        synthesize(p, com, normals=_nrm, constraints=SynthesisConstraints(min_holding=-1.0))
+    assert e.value.field == "constraints.min_holding"

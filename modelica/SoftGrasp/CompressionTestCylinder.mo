@@ -6,7 +6,7 @@ model CompressionTestCylinder "Rigid frictionless platen compressing a cylinder 
   parameter Real h(unit = "m", min = 0) = 0.04 "Specimen height";
   parameter Real E(unit = "Pa", min = 0) = 4.928e6 "Young's modulus of the foam";
   parameter Real beta(unit = "1", min = 0) = 1.0 "Cubic hardening of the edge springs";
-  parameter Real alpha(unit = "1", min = 0) = 5.9470514009266715 "Network calibration (massspring.calibrate_alpha at the default dimensions)";
+  parameter Real alpha(unit = "1", min = 0) = 5.914103423932141 "Network calibration (massspring.calibrate_alpha at the default dimensions)";
   parameter Real rho(unit = "kg/m3", min = 0) = 50 "Density of the foam";
   parameter Real d(unit = "1/s", min = 0) = 2.5e4 "Mass-proportional damping (about critical for the first mode of a 40 mm specimen)";
   parameter Real g(unit = "m/s2") = 9.81 "Gravity";
