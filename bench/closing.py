@@ -1,5 +1,6 @@
 """Benchmark the deformable-object closing against mesh size: codegen, gcc, closing-simulation times
-and peak memory, for spheres of 80 mm from about 100 nodes up.
+and peak memory, for spheres of 80 mm from about 100 nodes up, or for the paper's objects at the
+paper's resolution (arguments ``sphere cube cylinder``: their Algorithm-1 grasps, as committed in fmus/).
 
 Each size runs in a fresh subprocess (peak memory = that process's max RSS, rumoca's codegen
 included). Writes bench/results/closing.md and closing.png (log-log). Ratios are against the
@@ -25,24 +26,28 @@ CHILD = r"""
 import json, resource, sys, time, tempfile
 from pathlib import Path
 from orchestrator.meshing import mesh_primitive
-from orchestrator.closing import ClosingOptions, body_fmu, close_grasp, liftable_grasp
-n = int(sys.argv[1])
-mesh = mesh_primitive("sphere", {"diameter": 0.08}, target_nodes=n)
-contacts = liftable_grasp(mesh)
+from orchestrator.closing import ClosingOptions, body_fmu, close_grasp, liftable_grasp, paper_grasp
+arg = sys.argv[1]
+if arg.isdigit():
+    mesh = mesh_primitive("sphere", {"diameter": 0.08}, target_nodes=int(arg))
+    contacts = liftable_grasp(mesh)
+else:
+    mesh, contacts = paper_grasp(arg)
 with tempfile.TemporaryDirectory() as tmp:
     fmu = body_fmu(mesh, contacts, out=Path(tmp) / "body.fmu", cache_dir=None)
     t0 = time.perf_counter()
-    res = close_grasp(fmu, contacts, {}, ClosingOptions(t_max=3.0))
+    res = close_grasp(fmu, contacts, {}, ClosingOptions(t_max=3.0 if arg.isdigit() else 6.0))
     t_close = time.perf_counter() - t0
     sim_time = float(res.trace.time.iloc[-1])
-print(json.dumps({"nodes": len(mesh.nodes), "edges": int(mesh.quality().n_edges), "facets": sum(len(c) for c in fmu.candidates),
+print(json.dumps({"object": arg if not arg.isdigit() else "sphere", "nodes": len(mesh.nodes), "edges": int(mesh.quality().n_edges), "facets": sum(len(c) for c in fmu.candidates),
                   "codegen_s": fmu.codegen_s, "gcc_s": fmu.compile_s, "close_s": t_close, "sim_s": sim_time,
                   "equilibrium": res.equilibrium, "stable": res.stable, "thresholds": res.thresholds.tolist(),
                   "peak_MiB": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024}))
 """
 
 
-def main(sizes: list[int]) -> None:
+def main(sizes: list[str]) -> None:
+    paper = not all(a.isdigit() for a in sizes)
     rows = []
     for n in sizes:
         t0 = time.perf_counter()
@@ -58,21 +63,26 @@ def main(sizes: list[int]) -> None:
         return
     base = rows[0]
     cpu = next((l.split(":", 1)[1].strip() for l in open("/proc/cpuinfo") if l.startswith("model name")), platform.processor())
+    what = ("the paper's objects at the paper's resolution with their committed grasps" if paper
+            else "Sphere of 80 mm, Algorithm-1 grasp on liftable points")
     lines = ["# Closing benchmark (`bench/closing.py`)", "",
-             f"Machine: {os.cpu_count()} cores, {cpu}; {time.strftime('%Y-%m-%d')}. Sphere of 80 mm, Algorithm-1 grasp on "
-             "liftable points, paper foam, gcc -O1. Ratios (x) against the smallest mesh of this run. "
+             f"Machine: {os.cpu_count()} cores, {cpu}; {time.strftime('%Y-%m-%d')}. {what}, paper foam "
+             "(rho 50 kg/m^3, mu 0.5), gcc -O1. Ratios (x) against the first row of this run. "
              "`sim s` is numerical time (inertia scaled x1000), `close s` the wall time of approach + squeeze + "
-             "settle + lift check.", "",
-             "| nodes | springs | contact facets | codegen s (x) | gcc s (x) | close s (x) | sim s | wall/sim | peak MiB (x) | equilibrium | stable |",
-             "|---|---|---|---|---|---|---|---|---|---|---|"]
+             "settle + lift check; thresholds in N.", "",
+             "| object | nodes | springs | contact facets | codegen s (x) | gcc s (x) | close s (x) | sim s | wall/sim | peak MiB (x) | equilibrium | stable | thresholds |",
+             "|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for r in rows:
-        lines.append(f"| {r['nodes']} | {r['edges']} | {r['facets']} | {r['codegen_s']:.1f} ({r['codegen_s']/base['codegen_s']:.1f}) | "
+        lines.append(f"| {r['object']} | {r['nodes']} | {r['edges']} | {r['facets']} | {r['codegen_s']:.1f} ({r['codegen_s']/base['codegen_s']:.1f}) | "
                      f"{r['gcc_s']:.1f} ({r['gcc_s']/base['gcc_s']:.1f}) | {r['close_s']:.1f} ({r['close_s']/base['close_s']:.1f}) | "
                      f"{r['sim_s']:.2f} | {r['close_s']/r['sim_s']:.1f} | {r['peak_MiB']:.0f} ({r['peak_MiB']/base['peak_MiB']:.1f}) | "
-                     f"{r['equilibrium']} | {r['stable']} |")
+                     f"{r['equilibrium']} | {r['stable']} | {' / '.join(f'{x:.3f}' for x in r['thresholds'])} |")
     out = ROOT / "bench" / "results"
     out.mkdir(exist_ok=True)
-    (out / "closing.md").write_text("\n".join(lines) + "\n")
+    (out / ("closing_paper.md" if paper else "closing.md")).write_text("\n".join(lines) + "\n")
+    if paper:
+        print("\n".join(lines))
+        return
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
@@ -86,4 +96,4 @@ def main(sizes: list[int]) -> None:
 
 
 if __name__ == "__main__":
-    main([int(a) for a in sys.argv[1:]] or [100, 187, 300, 450])
+    main(sys.argv[1:] or ["100", "187", "300", "450"])

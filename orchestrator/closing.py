@@ -321,7 +321,7 @@ def close_grasp(fmu: BodyFMU, contacts: GraspContacts, parameters: dict, options
             commands = {f"c{f}{ax}Ref": float(centre(f, s[f])[k]) for f in range(3) for k, ax in enumerate("xyz")}
             out = sim.step(o.dt, commands)
             if phase == "hold" and sim.time - hold_since >= o.window:
-                tr = sim.trace().iloc[-window_n:]
+                tr = sim.trace(last=window_n)
                 ok, res = _equilibrium(tr, weight, fmu.radius, o)
                 if not ok:
                     continue
@@ -391,14 +391,17 @@ def close_grasp(fmu: BodyFMU, contacts: GraspContacts, parameters: dict, options
 
 def _equilibrium(tr: pd.DataFrame, weight: float, radius: float, o: ClosingOptions) -> tuple[bool, dict]:
     """Static-equilibrium test over the window ``tr`` (see the module docstring)."""
-    fnet = np.sqrt(sum(tr[f"fNet{ax}"] ** 2 for ax in "xyz")).max()
-    tnet = np.sqrt(sum(tr[f"tNet{ax}"] ** 2 for ax in "xyz")).max()
-    ke = tr["kineticEnergy"].max()
+    needed = [f"{c}{ax}" for c in ("fNet", "tNet") for ax in "xyz"] + ["kineticEnergy"]
+    needed += [f"{c}{f}" for c in ("fn", "slipping") for f in range(3)]
+    col = dict(zip(needed, tr[needed].to_numpy().T))
+    fnet = np.sqrt(sum(col[f"fNet{ax}"] ** 2 for ax in "xyz")).max()
+    tnet = np.sqrt(sum(col[f"tNet{ax}"] ** 2 for ax in "xyz")).max()
+    ke = col["kineticEnergy"].max()
     bands = []
     for f in range(3):
-        col = tr[f"fn{f}"]
-        bands.append(float((col.max() - col.min()) / max(col.abs().max(), 1e-9)))
-    slipping = float(max(tr[f"slipping{f}"].max() for f in range(3)))
+        fn = col[f"fn{f}"]
+        bands.append(float((fn.max() - fn.min()) / max(np.abs(fn).max(), 1e-9)))
+    slipping = float(max(col[f"slipping{f}"].max() for f in range(3)))
     res = {"net_force_rel": float(fnet / weight), "net_torque_rel": float(tnet / (weight * radius)),
            "kinetic_energy_rel": float(ke / (weight * radius)), "force_band_rel": max(bands), "slipping": slipping}
     ok = (res["net_force_rel"] < o.force_tol and res["net_torque_rel"] < o.force_tol and res["kinetic_energy_rel"] < o.energy_tol

@@ -225,9 +225,11 @@ class CoSimulation:
         shown = ", ".join(f"{k}={v:.6g}" for k, v in list(last.items())[:12])
         return f"{self.model.path.name}: {what} at t = {self.time:.6g} s (step {dt:g} s); last values: {shown}"
 
-    def trace(self) -> pd.DataFrame:
-        """Every logged step: columns time, inputs, outputs (SI units of the FMU)."""
-        return pd.DataFrame(self._rows, columns=["time", *self._inputs, *self.output_names])
+    def trace(self, last: int | None = None) -> pd.DataFrame:
+        """Every logged step (or the ``last`` ones): columns time, inputs, outputs (SI units of the FMU)."""
+        rows = self._rows if last is None else self._rows[-last:]
+        columns = ["time", *self._inputs, *self.output_names]
+        return pd.DataFrame(np.asarray(rows, dtype=float).reshape(len(rows), len(columns)), columns=columns)
 
     def close(self) -> None:
         fmu = getattr(self, "_fmu", None)

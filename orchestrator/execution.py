@@ -55,12 +55,12 @@ the physical one (a compressed load history, fractions of a millimetre): the sti
 slip in the emulation too. Physical path lengths and durations are reported alongside.
 
 **Measured** (the cube of ``scenarios/cube_execute.yaml``: rho 50 kg/m3, mu 0.5, the closing's
-thresholds 1.221/0.764/1.198 N): nominal plant carried (forces settled to +0.4/-1.9/+0.0 % of the
-thresholds after 0.61 s of force control, within 5.9 % during the carry, object slip 0.023 mm); E,
-mu and mass +-20 % (one at a time) carried, mu -20 % with a 22.8 % force swing; friction halved slides
-during the force control and never settles. Scaling all thresholds against mu -20 %, mass +20 % and
-both: x0.5 drops the object, x0.75 and x1.0 hold it but finger 2's force leaves the 25 % band under
-the combined case, x1.25 passes every criterion.
+thresholds 0.907/0.580/0.890 N): nominal plant carried (forces settled to within 1.8 % of the
+thresholds after 0.60 s of force control, within 8.6 % during the carry, object slip 0.022 mm); E
++-20 %, mu +20 % and mass +-20 % (one at a time) carried, mu -20 % held but 28 % off the threshold
+during the carry (outside the 25 % band); friction halved slides during the force control and never
+settles. Scaling all thresholds against mu -20 %, mass +20 % and both: x0.5 and x0.75 drop the
+object, x1.0 and x1.25 hold it but leave the band, x1.5 passes every criterion.
 
 **In the scenario pipeline**: :func:`run_execution` is the ``execution`` stage of ``softgrasp run``
 (``orchestrator.pipeline.run_execution_stage``, settings from the scenario's ``execution`` section).

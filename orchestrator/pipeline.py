@@ -167,7 +167,7 @@ def synthesize_grasp(scn: Scenario, obj: ObjectModel) -> Grasp:
         table_margin=0.0 if c.above_table is None else c.above_table * 1e-3,
         max_side=None if c.max_side is None else c.max_side * 1e-3,
         max_normal_deviation=None if c.max_normal_deviation is None else math.radians(c.max_normal_deviation),
-        reach=reach)
+        min_holding=c.min_holding, reach=reach)
     try:
         syn = synthesize(pts, obj.com, normals=nrm, q1_max=s.q1_max, criterion=s.criterion,
                          weights=Weights(**s.weights.model_dump()), constraints=cons, mu=scn.material.mu)
@@ -286,12 +286,10 @@ def run_closing(scn: Scenario, obj: ObjectModel, syn, grasp, *, progress: Progre
     t0 = time.perf_counter()
     spec, _shift = body_spec(obj.mesh, contacts, R=R, gap=opts.approach_gap, max_depth=opts.max_depth)
     if not (math.isfinite(spec.alpha) and spec.alpha > 0):
-        # massspring.calibrate_alpha compresses the mesh between its lowest and highest nodes: a
-        # rounded bottom or top (a single node there) leaves it singular. Refused before a build.
-        raise _err(scn, f"the mass-spring calibration of this mesh failed (alpha = {spec.alpha:.3g}): "
-                   "orchestrator.massspring.calibrate_alpha needs flat bottom and top faces (several nodes at the "
-                   "lowest and highest z); use a mesh with a flat base and top, or stop_after: arm", "object.mesh"
-                   if scn.object.mesh else "object")
+        # massspring.calibrate_alpha is well posed for any closed mesh of positive tetrahedra; a
+        # non-positive value would mean a broken mesh. Refused before a build.
+        raise _err(scn, f"the mass-spring calibration of this mesh failed (alpha = {spec.alpha:.3g}): check the mesh "
+                   "(orchestrator.massspring.calibrate_alpha)", "object.mesh" if scn.object.mesh else "object")
     fmu = body_fmu(obj.mesh, contacts, R=R, options=opts)
     build_s = time.perf_counter() - t0
     if progress:

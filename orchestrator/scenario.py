@@ -222,7 +222,7 @@ class Table(_Strict):
 class Constraints(_Strict):
     """Filters on candidate contact triangles (Algorithm 1). The defaults pick liftable grasps as
     ``orchestrator.closing.liftable_grasp`` does (so the paper objects give the contacts of their
-    committed body FMUs); set all three to null for the bare Algorithm 1 of the paper."""
+    committed body FMUs); set all four to null for the bare Algorithm 1 of the paper."""
 
     max_normal_tilt: OptDeg = Q("deg", 30.0, "pre-selection of the point set: outward normals within this angle of "
                                 "horizontal (a finger on a face looking up or down pushes the object into or off the "
@@ -232,6 +232,11 @@ class Constraints(_Strict):
     max_normal_deviation: OptDeg = Q("deg", 30.0, "largest angle between a contact normal and the triangle plane; "
                                      "null: none", gt=0, le=90)
     max_side: OptMm = Q("mm", None, "longest triangle side; null: none", gt=0, le=2000)
+    min_holding: Optional[float] = Field(0.25, ge=0, le=10, description=(
+        "keep only triangles whose contacts can hold this much weight per newton of normal force (friction "
+        "material.mu, forces and torques about the centre of mass balanced; a linear programme, "
+        "orchestrator.grasp_quality.holding_capacity); Algorithm 1 alone can pick contacts at different heights "
+        "that only the table keeps up; null: none"))
     hand_reach: bool = Field(False, description="keep only triangles the hand can reach (slower)")
 
 
@@ -775,7 +780,7 @@ object:
 Bundled here: `cube.yaml` (the paper's cube, 162 nodes, the paper's foam E = 4.928 MPa, nu = 0.39;
 its body FMU is the committed `fmus/GraspBodyCube.fmu`; with the emulated execution it runs in
 about a minute), `cube_execute.yaml` (the same with the robustness table and the threshold-margin
-search of the execution, about 4 minutes), `sphere.yaml`,
+search of the execution, about 6-10 minutes), `sphere.yaml`,
 `cylinder.yaml` (with `hand_reach`, its body FMU is built on the first run), `trilobe.yaml` (a
 user mesh with a flat base, `meshes/trilobe.stl`; its body FMU is built on the first run),
 `peanut.yaml` (a rounded user mesh, `meshes/peanut.stl`, up to the arm stage: the mass-spring

@@ -9,6 +9,14 @@ from pathlib import Path
 import numpy as np
 
 
+def equal_axes_3d(ax, centre, half: float, unit: str = "m") -> None:
+    """A cube of half-width ``half`` around ``centre`` on a 3-D axis, equal aspect, axes labelled in ``unit``."""
+    for k, axis in enumerate("xyz"):
+        getattr(ax, f"set_{axis}lim3d")(centre[k] - half, centre[k] + half)
+        getattr(ax, f"set_{axis}label")(f"{axis} ({unit})")
+    ax.set_box_aspect((1, 1, 1))
+
+
 def plot_grasp(path: str | Path, points: np.ndarray, result, label: str, *, dpi: int = 120) -> None:
     """Write the PNG. ``points`` (N, 3) m: the object's surface points; ``result``: a
     :class:`~orchestrator.synthesis.GraspSynthesis` (its ``points``, ``centroid``, ``com``, ``q1``, ``q2``, m)."""
@@ -28,14 +36,7 @@ def plot_grasp(path: str | Path, points: np.ndarray, result, label: str, *, dpi:
                label=f"centroid C_T (Q2 = {result.q2 * 1e3:.3f} mm)")
     ax.scatter(*(np.asarray(result.com) * 1e3), s=50, c="k", marker="x", depthshade=False, label="centre of mass C_O")
     lo, hi = p.min(axis=0), p.max(axis=0)
-    mid, half = (lo + hi) / 2, (hi - lo).max() / 2
-    ax.set_xlim(mid[0] - half, mid[0] + half)
-    ax.set_ylim(mid[1] - half, mid[1] + half)
-    ax.set_zlim(mid[2] - half, mid[2] + half)
-    ax.set_box_aspect((1, 1, 1))
-    ax.set_xlabel("x (mm)")
-    ax.set_ylabel("y (mm)")
-    ax.set_zlabel("z (mm)")
+    equal_axes_3d(ax, (lo + hi) / 2, (hi - lo).max() / 2, unit="mm")
     ax.set_title(f"Initial grasp: {label}")
     ax.legend(loc="upper left", fontsize=8)
     fig.tight_layout()

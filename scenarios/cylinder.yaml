@@ -1,6 +1,6 @@
-# The paper's foam cylinder (70 mm diameter, 140 mm long, lying along x; 226 nodes).
-# Slow: on the shared 2-core development machine its closing did not finish within 15 min of wall
-# time (8.7 min CPU); the stages up to the arm take 1 s (softgrasp run ... --stop-after arm).
+# The paper's foam cylinder (70 mm diameter, 140 mm long, lying along x; 226 nodes). Runs in about
+# 80 s on the 2-core development machine (closing 71 s, reusing the committed fmus/GraspBodyCylinder.fmu):
+# thresholds 0.794 / 1.280 / 0.561 N, held in the lift check.
 name: cylinder
 description: paper cylinder, paper foam (E = 4.928 MPa, nu = 0.39), density 50 kg/m^3 (not in the paper)
 object:
@@ -15,6 +15,6 @@ material:
   nu: 0.39
   mu: 0.5
 synthesis:
-  # the plain liftable grasp of the cylinder misses the hand's 2 deg tolerance (finger 3 cannot
-  # spread): keep only triangles the hand reaches. Its body FMU is built on the first run (~90 s).
+  # keep only triangles the hand reaches (the default min_holding already gives one here; the
+  # paper's criterion alone picks contacts at different heights that only the table keeps up)
   constraints: {hand_reach: true}

@@ -212,12 +212,20 @@ def test_rotated_object_is_refused(tmp_path, capsys):
     assert "object" in err and "B must be 0" in err
 
 
-def test_rounded_mesh_is_refused_before_a_build():
-    """The peanut has a single lowest node: the network calibration is singular (clear error, no build)."""
+def test_rounded_user_mesh_calibrates_like_the_cube():
+    """The peanut rests on a single lowest node (session 1's platen calibration was singular there and
+    the run was refused); calibrated in uniaxial stress on its surface, its body model gets the
+    cube's alpha within 10 % (no build: the model is only generated)."""
     from orchestrator import pipeline as P
+    from orchestrator.closing import GraspContacts, body_spec, paper_grasp
+
+    def alpha(mesh, contacts):
+        return body_spec(mesh, contacts, R=0.01, gap=2e-3, max_depth=0.02)[0].alpha
 
     scn = load_scenario(SCENARIOS / "peanut.yaml")
     obj = P.prepare_object(scn)
     grasp = P.synthesize_grasp(scn, obj)
-    with pytest.raises(InputError, match="object.mesh: the mass-spring calibration of this mesh failed"):
-        P.run_closing(scn, obj, grasp, P.plan_hand(scn, obj, grasp))
+    z = np.asarray(obj.mesh.nodes)[:, 2]
+    assert np.sum(z < z.min() + 1e-9) == 1  # a single lowest node: a platen test has no modulus there
+    cube_mesh, cube_contacts = paper_grasp("cube")
+    assert alpha(obj.mesh, GraspContacts(grasp.points, grasp.normals)) == pytest.approx(alpha(cube_mesh, cube_contacts), rel=0.1)

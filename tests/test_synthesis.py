@@ -71,6 +71,19 @@ def _same(a, b):
     assert [c.score for c in a.runners_up] == [c.score for c in b.runners_up]
 
 
+def _fast_equals_brute(p, com, **kw):
+    """synthesize against brute_force_synthesis: the same result, or the same InputError (then None)."""
+    try:
+        brute = brute_force_synthesis(p, com, **kw)
+    except InputError:
+        with pytest.raises(InputError):
+            synthesize(p, com, count_psi="none", **kw)
+        return None
+    fast = synthesize(p, com, count_psi="none", **kw)
+    _same(fast, brute)
+    return fast
+
+
 # ------------------------------------------------------------------------------------ Q1 and Q2
 def test_q1_equilateral_is_zero_and_degenerate_is_two():
     s3 = math.sqrt(3)
@@ -182,15 +195,9 @@ def test_fast_equals_brute_force_with_constraints(kind, n, seed, z_table, max_si
         lambda pts: sum(lookup[tuple(np.round(x, 15))] for x in pts) % reach_mod != 0)
     cons = SynthesisConstraints(z_table=z_table, table_margin=0.002 if z_table is not None else 0.0,
                                 max_side=max_side, max_normal_deviation=max_dev, reach=reach)
-    kw = dict(normals=nrm, q1_max=0.4, constraints=cons, n_runner_up=3)
-    try:
-        brute = brute_force_synthesis(p, com, **kw)
-    except InputError:
-        with pytest.raises(InputError):
-            synthesize(p, com, count_psi="none", **kw)
+    fast = _fast_equals_brute(p, com, normals=nrm, q1_max=0.4, constraints=cons, n_runner_up=3)
+    if fast is None:
         return
-    fast = synthesize(p, com, count_psi="none", **kw)
-    _same(fast, brute)
     if z_table is not None:
         assert np.all(fast.points[:, 2] > z_table + 0.002)
     if max_side is not None:
@@ -349,15 +356,10 @@ def test_min_holding_equals_brute_force_and_holds(kind, n, seed, min_holding):
     from orchestrator.grasp_quality import holding_capacity
 
     p, com, nrm = _cloud(kind, n, seed)
-    kw = dict(normals=nrm, q1_max=0.4, constraints=SynthesisConstraints(min_holding=min_holding), n_runner_up=2)
-    try:
-        brute = brute_force_synthesis(p, com, **kw)
-    except InputError:
-        with pytest.raises(InputError):
-            synthesize(p, com, count_psi="none", **kw)
+    fast = _fast_equals_brute(p, com, normals=nrm, q1_max=0.4, constraints=SynthesisConstraints(min_holding=min_holding),
+                              n_runner_up=2)
+    if fast is None:
         return
-    fast = synthesize(p, com, count_psi="none", **kw)
-    _same(fast, brute)
     i = list(fast.indices)
     assert holding_capacity(np.ones(3), nrm[i], 0.5, points=p[i], com=com, at_most=True) >= min_holding
 

@@ -218,15 +218,11 @@ def write_csv(traj: Trajectory, path) -> None:
 
 def _equal_axes(ax, centre=None, half=None) -> None:
     lim = np.array([ax.get_xlim3d(), ax.get_ylim3d(), ax.get_zlim3d()])
+    from ..synthesis_plot import equal_axes_3d
+
     c = lim.mean(axis=1) if centre is None else centre
     r = (lim[:, 1] - lim[:, 0]).max() / 2 if half is None else half
-    ax.set_xlim3d(c[0] - r, c[0] + r)
-    ax.set_ylim3d(c[1] - r, c[1] + r)
-    ax.set_zlim3d(c[2] - r, c[2] + r)
-    ax.set_box_aspect((1, 1, 1))
-    ax.set_xlabel("x (m)")
-    ax.set_ylabel("y (m)")
-    ax.set_zlabel("z (m)")
+    equal_axes_3d(ax, c, r)
 
 
 def plot_png(traj: Trajectory, base_T_obj: pin.SE3, object_points, path, *, table_z: float) -> None:
