@@ -1,8 +1,6 @@
 # A user mesh: the peanut-shaped foam part in meshes/peanut.stl (mm, 120 x 49 x 49 mm), turned
-# 30 deg about z on the table. Synthesis, hand pregrasp and arm only: the closing needs a flat base
-# and top (orchestrator.massspring.calibrate_alpha compresses the mesh between its lowest and
-# highest nodes; on a rounded body it is singular and the run stops with a clear error). See
-# trilobe.yaml for a user mesh that runs through the closing.
+# 30 deg about z on the table: a rounded body resting on a single lowest node. Its body FMU is built
+# on the first run and cached under .cache/fmus/.
 name: peanut
 description: non-primitive shape from an STL file, paper foam
 object:
@@ -15,4 +13,3 @@ material:
   E: 4.928 MPa
   nu: 0.39
   mu: 0.5
-stop_after: arm
