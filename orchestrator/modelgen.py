@@ -20,7 +20,7 @@ import numpy as np
 
 from .massspring import Network, calibrate_alpha, lattice_box, square_to_disk
 
-GENERATOR_VERSION = "1"
+GENERATOR_VERSION = "2"
 AXES = "xyz"
 
 
@@ -376,8 +376,11 @@ def grasp_body_model(spec: GraspBodySpec) -> str:
             eq.append(f"  {q}s = noEvent(if {q}d >= 0 then 1 else -1);")
             dist = f"sqrt({q}rx^2 + {q}ry^2 + {q}rz^2)"
             eq.append(f"  {q}p = R - {q}s*{dist};")
-            # soft maximum over the facets: weight (p/deltaRamp)^4 for a penetrating facet
-            eq.append(f"  {q}w = noEvent(if {q}p > 0 then ({q}p/deltaRamp)^4 else 0);")
+            # soft maximum over the facets: weight (p/deltaRamp)^4 for a penetrating facet. A centre
+            # behind the facet's plane counts only over the facet itself: beside it (a neighbouring
+            # facet of a concave region, the far side of a convex edge) the plane says nothing about
+            # the body, and R + distance would be a false, huge penetration.
+            eq.append(f"  {q}w = noEvent(if {q}p > 0 and ({q}d >= 0 or min({q}l0, min({q}l1, {q}l2)) >= 0) then ({q}p/deltaRamp)^4 else 0);")
             wsum.append(f"{q}w")
             dsum.append(f"{q}w*{q}p")
             for k in range(3):

@@ -781,10 +781,11 @@ Bundled here: `cube.yaml` (the paper's cube, 162 nodes, the paper's foam E = 4.9
 its body FMU is the committed `fmus/GraspBodyCube.fmu`; with the emulated execution it runs in
 about a minute), `cube_execute.yaml` (the same with the robustness table and the threshold-margin
 search of the execution, about 6-10 minutes), `sphere.yaml`,
-`cylinder.yaml` (with `hand_reach`, its body FMU is built on the first run), `trilobe.yaml` (a
-user mesh with a flat base, `meshes/trilobe.stl`; its body FMU is built on the first run),
-`peanut.yaml` (a rounded user mesh, `meshes/peanut.stl`, up to the arm stage: the mass-spring
-calibration needs a flat base and top) and `cube_sweep.yaml` (2 x 2 sweep of E and mu).
+`cylinder.yaml` (with `hand_reach`; the committed `fmus/GraspBodyCylinder.fmu`, about 80 s),
+`trilobe.yaml` (a user mesh with concave lobes, `meshes/trilobe.stl`; its body FMU is built on the
+first run, about 3 min in all), `peanut.yaml` (a rounded user mesh on a single lowest node,
+`meshes/peanut.stl`, up to the arm stage: its closing reaches no static equilibrium yet) and
+`cube_sweep.yaml` (2 x 2 sweep of E and mu).
 
 ## Units
 

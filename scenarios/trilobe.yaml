@@ -1,8 +1,9 @@
 # A user mesh with a flat base and top: the three-lobed foam block in meshes/trilobe.stl (mm;
 # r = 38 (1 + 0.12 cos 3 theta) mm extruded 50 mm; generated with trimesh), turned 20 deg about z.
-# Its body FMU is built on the first run (156 s here) and cached under .cache/fmus/. Slow: on the
-# shared 2-core development machine its closing had not finished after 25 min of wall time
-# (18.6 min CPU; stopped). The stages up to the arm take 2 s (--stop-after arm).
+# Its body FMU is built on the first run (106 s here) and cached under .cache/fmus/; the closing
+# takes about 70 s (thresholds 0.353 / 0.342 / 0.362 N, held in the lift check). Session 1's
+# closing never finished: a fingertip beside a concave lobe counted the plane of a neighbouring
+# facet as a huge penetration (fixed in the generator, version 2).
 name: trilobe
 description: non-primitive user mesh (STL in mm), paper foam, density 50 kg/m^3 (not in the paper)
 object:

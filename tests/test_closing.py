@@ -152,3 +152,30 @@ def test_rounded_paper_objects_close_and_hold(name):
     assert cap >= ClosingOptions().safety * weight * 0.99
     assert r.stable, r.reason
     assert r.lift_slip.max() < ClosingOptions().slip_tol
+
+
+def test_concave_user_mesh_touches_after_the_clearance():
+    """The peanut (a saddle-shaped waist): every fingertip touches after travelling the 2 mm
+    clearance, not before. Generator version 1 counted a facet whose plane the centre was behind,
+    beside the facet, as a penetration of R + distance: on concave regions fingers 'touched' 0.7 mm
+    early and the closing never ended. Builds the peanut's body FMU (about 1.5 min)."""
+    from dataclasses import replace
+    from pathlib import Path
+
+    from orchestrator import pipeline as P
+    from orchestrator.closing import GraspContacts
+    from orchestrator.scenario import load_scenario
+
+    scn = load_scenario(Path(__file__).resolve().parent.parent / "scenarios" / "peanut.yaml")
+    obj = P.prepare_object(scn)
+    grasp = P.synthesize_grasp(scn, obj)
+    contacts = GraspContacts(grasp.points, grasp.normals)
+    options = replace(P.closing_options(scn), t_max=1.0)
+    r = close_grasp(body_fmu(obj.mesh, contacts), contacts, P.closing_parameters(scn), options)
+    tr = r.trace
+    for f in range(3):
+        assert r.touch_times[f] is not None
+        assert (tr[tr.time < r.touch_times[f] - 1e-9][f"fn{f}"] == 0).all()
+        start = tr.iloc[0][[f"c{f}x", f"c{f}y", f"c{f}z"]].to_numpy(float)
+        at = tr[tr.time >= r.touch_times[f]].iloc[0][[f"c{f}x", f"c{f}y", f"c{f}z"]].to_numpy(float)
+        assert np.linalg.norm(at - start) == pytest.approx(options.approach_gap, abs=0.5e-3)
