@@ -218,28 +218,21 @@ def holding_capacity(fn: np.ndarray, normals: np.ndarray, mu: float, n_edges: in
     fn = np.asarray(fn, float)
     if np.all(fn <= 0):
         return 0.0
-    cols = []
-    for f in range(3):
-        n = np.asarray(normals[f], float)
-        n = n / max(np.linalg.norm(n), 1e-12)
-        u = np.cross(n, [1.0, 0.0, 0.0] if abs(n[0]) < 0.9 else [0.0, 1.0, 0.0])
-        u /= np.linalg.norm(u)
-        v = np.cross(n, u)
-        for k in range(n_edges):
-            a = 2 * math.pi * k / n_edges
-            cols.append((f, -n + mu * (math.cos(a) * u + math.sin(a) * v)))
-    nvar = len(cols) + 1  # the lambdas, then W
+    active = np.flatnonzero(fn > 0)  # a contact without force adds nothing (and may have no normal)
     torques = points is not None and com is not None
-    A_eq = np.zeros((6 if torques else 3, nvar))
-    A_fn = np.zeros((3, nvar))
-    for j, (f, d) in enumerate(cols):
-        A_eq[:3, j] = d              # sum of contact forces on the object ...
-        A_fn[f, j] = 1.0             # ... with the normal force of contact f fixed (or bounded)
-        if torques:                  # ... and no torque about the centre of mass
-            A_eq[3:, j] = np.cross(np.asarray(points[f], float) - np.asarray(com, float), d)
+    # the friction-pyramid edges (unit normal component) of primitive_wrenches: force, torque about com
+    p = np.asarray(points, float)[active] if torques else np.zeros((len(active), 3))
+    w = primitive_wrenches(p, -np.asarray(normals, float)[active], mu=mu, n_edges=n_edges,
+                           center=com if torques else None, torque_length=1.0)
+    rows = 6 if torques else 3
+    nvar = len(w) + 1  # the edge multipliers, then W
+    A_eq = np.zeros((rows, nvar))
+    A_eq[:, :-1] = w[:, :rows].T     # sum of contact forces (and torques about com) on the object ...
     A_eq[2, -1] = -1.0               # ... equals +W along z (holding the weight)
-    b_eq = np.zeros(len(A_eq))
-    fn_rhs = np.maximum(fn, 0.0)
+    A_fn = np.zeros((len(active), nvar))  # normal force of each contact: fixed at fn (or at most fn)
+    A_fn[np.repeat(np.arange(len(active)), len(w) // len(active)), np.arange(len(w))] = 1.0
+    b_eq = np.zeros(rows)
+    fn_rhs = fn[active]
     c = np.zeros(nvar)
     c[-1] = -1.0
     if at_most:

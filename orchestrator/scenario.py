@@ -31,7 +31,7 @@ from typing import Annotated, Any, Literal, Optional, Union
 
 from pydantic import BaseModel, BeforeValidator, ConfigDict, Field, ValidationError, field_validator, model_validator
 
-from .closing import ClosingOptions
+from .closing import MIN_HOLDING, ClosingOptions
 from .execution import CarryPath, DesignSpec, DriveModel, ExecutionOptions, SensorModel
 from .errors import InputError
 
@@ -232,7 +232,7 @@ class Constraints(_Strict):
     max_normal_deviation: OptDeg = Q("deg", 30.0, "largest angle between a contact normal and the triangle plane; "
                                      "null: none", gt=0, le=90)
     max_side: OptMm = Q("mm", None, "longest triangle side; null: none", gt=0, le=2000)
-    min_holding: Optional[float] = Field(0.25, ge=0, le=10, description=(
+    min_holding: Optional[float] = Field(MIN_HOLDING, ge=0, le=10, description=(
         "keep only triangles whose contacts can hold this much weight per newton of normal force (friction "
         "material.mu, forces and torques about the centre of mass balanced; a linear programme, "
         "orchestrator.grasp_quality.holding_capacity); Algorithm 1 alone can pick contacts at different heights "
