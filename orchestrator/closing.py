@@ -52,6 +52,10 @@ FMU_DIR = REPO_ROOT / "fmus"
 G = 9.81
 
 
+class CalibrationError(SoftGraspError):
+    """The mesh's mass-spring network could not be calibrated (no body model is generated)."""
+
+
 @dataclass(frozen=True)
 class ClosingOptions:
     """Numerics and tolerances of the closing (SI)."""
@@ -189,9 +193,12 @@ def body_spec(mesh, contacts: GraspContacts, *, R: float, gap: float, max_depth:
     cands = contact_candidates(nodes, faces, paths, R, margin)
     table = tuple(int(i) for i in np.flatnonzero(nodes[:, 2] < table_band))
     starts = tuple(tuple(float(x) for x in moved.points[f] + (R + gap) * moved.normals[f]) for f in range(3))
-    net = Network.from_tets(nodes, np.asarray(mesh.tets))
-    spec = modelgen.GraspBodySpec(name, nodes, np.asarray(mesh.tets), faces, cands, table, calibrate_alpha(net),
-                                  finger_starts=starts)
+    alpha = calibrate_alpha(Network.from_tets(nodes, np.asarray(mesh.tets)))
+    if not (math.isfinite(alpha) and alpha > 0):
+        # well posed for any closed mesh of positive tetrahedra: a broken mesh
+        raise CalibrationError(f"the mass-spring calibration of this mesh failed (alpha = {alpha:.3g}): check the "
+                               "mesh (orchestrator.massspring.calibrate_alpha)")
+    spec = modelgen.GraspBodySpec(name, nodes, np.asarray(mesh.tets), faces, cands, table, alpha, finger_starts=starts)
     return spec, shift
 
 

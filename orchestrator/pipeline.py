@@ -258,7 +258,7 @@ class ClosingStage:
 
 def run_closing(scn: Scenario, obj: ObjectModel, syn, grasp, *, progress: Progress | None = None) -> ClosingStage:
     """Body FMU (committed, cached or built: ~90 s) and the closing co-simulation with the lift check."""
-    from .closing import GraspContacts, body_fmu, body_spec, close_grasp
+    from .closing import CalibrationError, GraspContacts, body_fmu, close_grasp
 
     contacts = GraspContacts(syn.points, syn.normals)
     opts = closing_options(scn)
@@ -284,13 +284,10 @@ def run_closing(scn: Scenario, obj: ObjectModel, syn, grasp, *, progress: Progre
         for k, f in enumerate(grasp.assignment):  # hand finger k takes synthesis contact f = FMU finger f
             paths[:, f] = hp[:, k]
     t0 = time.perf_counter()
-    spec, _shift = body_spec(obj.mesh, contacts, R=R, gap=opts.approach_gap, max_depth=opts.max_depth)
-    if not (math.isfinite(spec.alpha) and spec.alpha > 0):
-        # massspring.calibrate_alpha is well posed for any closed mesh of positive tetrahedra; a
-        # non-positive value would mean a broken mesh. Refused before a build.
-        raise _err(scn, f"the mass-spring calibration of this mesh failed (alpha = {spec.alpha:.3g}): check the mesh "
-                   "(orchestrator.massspring.calibrate_alpha)", "object.mesh" if scn.object.mesh else "object")
-    fmu = body_fmu(obj.mesh, contacts, R=R, options=opts)
+    try:
+        fmu = body_fmu(obj.mesh, contacts, R=R, options=opts)
+    except CalibrationError as exc:  # refused before a build
+        raise _err(scn, str(exc), "object.mesh" if scn.object.mesh else "object") from None
     build_s = time.perf_counter() - t0
     if progress:
         progress("closing")

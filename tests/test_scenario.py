@@ -229,3 +229,18 @@ def test_rounded_user_mesh_calibrates_like_the_cube():
     assert np.sum(z < z.min() + 1e-9) == 1  # a single lowest node: a platen test has no modulus there
     cube_mesh, cube_contacts = paper_grasp("cube")
     assert alpha(obj.mesh, GraspContacts(grasp.points, grasp.normals)) == pytest.approx(alpha(cube_mesh, cube_contacts), rel=0.1)
+
+
+def test_a_failed_calibration_is_refused_before_a_build(monkeypatch):
+    """A mesh whose network cannot be calibrated (here forced: alpha < 0) stops with the field named,
+    before any code generation."""
+    from orchestrator import closing
+    from orchestrator import pipeline as P
+
+    monkeypatch.setattr(closing, "calibrate_alpha", lambda net: -1.0)
+    monkeypatch.setattr(closing, "build_fmu", lambda *a, **k: pytest.fail("no build after a failed calibration"))
+    scn = load_scenario(SCENARIOS / "peanut.yaml")
+    obj = P.prepare_object(scn)
+    grasp = P.synthesize_grasp(scn, obj)
+    with pytest.raises(InputError, match="object.mesh: the mass-spring calibration of this mesh failed"):
+        P.run_closing(scn, obj, grasp, P.plan_hand(scn, obj, grasp))
