@@ -6,12 +6,12 @@ from pathlib import Path
 
 
 def add_arguments(parser) -> None:
-    from ..fmu.build import DEFAULT_OPT
+    from ..fmu.build import DEFAULT_OPT, OPT_CHOICES
     from ..fmu.library import FMU_DIR, LIBRARY_MODELS
 
     parser.add_argument("models", nargs="*", default=list(LIBRARY_MODELS), help=f"models to build (default: {' '.join(LIBRARY_MODELS)})")
     parser.add_argument("--out", type=Path, default=FMU_DIR, help="output folder (default: fmus/)")
-    parser.add_argument("--opt", default=DEFAULT_OPT, choices=["-O0", "-O1", "-O2"], help="gcc optimisation level")
+    parser.add_argument("--opt", default=DEFAULT_OPT, choices=OPT_CHOICES, help=f"gcc flags (default: {DEFAULT_OPT})")
     parser.add_argument("--check", action="store_true", help="only report whether fmus/ is stale against modelica/")
     parser.add_argument("--paper-bodies", action="store_true",
                         help="also build the grasp bodies of the paper's sphere, cube and cylinder (about 1-2 min each)")

@@ -26,7 +26,10 @@ from ..paths import cache_dir
 from ..files import atomic_file, copy_atomic, file_lock, scratch, write_atomic
 
 RUMOCA_VERSION = "0.9.20"
-DEFAULT_OPT = "-O1"
+#: gcc flags: -O1 with rumoca's small accessor functions inlined (8x faster right-hand sides than
+#: plain -O1, bit-identical results, half the compile time of -O2; see bench/ and the README)
+DEFAULT_OPT = "-O1 -finline-small-functions"
+OPT_CHOICES = ("-O0", "-O1", DEFAULT_OPT, "-O2")
 ZIP_DATE = (1980, 1, 1, 0, 0, 0)
 PLATFORM = "x86_64-linux"
 
@@ -87,7 +90,7 @@ def _codegen(modelica_file: Path, model: str, outdir: Path) -> None:
 
 def _compile(sources: list[Path], identifier: str, out: Path, opt: str, cwd: Path) -> None:
     # Relative paths and no debug info: the binary names no directory of this machine.
-    cmd = ["gcc", "-shared", "-fPIC", opt, "-std=c99", "-w", "-ffile-prefix-map=" + str(cwd) + "=.",
+    cmd = ["gcc", "-shared", "-fPIC", *opt.split(), "-std=c99", "-w", "-ffile-prefix-map=" + str(cwd) + "=.",
            "-Wl,--build-id=none", "-o", str(out.relative_to(cwd)), *[str(s.relative_to(cwd)) for s in sources], "-lm"]
     proc = subprocess.run(cmd, cwd=cwd, capture_output=True, text=True, preexec_fn=die_with_parent)
     if proc.returncode != 0:

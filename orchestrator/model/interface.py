@@ -59,15 +59,12 @@ def _p(name, unit, start, description, *, min=None, max=None, group=""):
     return Variable(name, "parameter", unit, start, min, max, description, group)
 
 
-#: Parameters of every generated grasp body, in the order the generator declares them. ``alpha``
-#: (the mesh's calibration) and the fingertips' initial centres ``c{f}{ax}0`` are written per body.
+#: Parameters of every generated grasp body besides the material law's (declared by the law itself,
+#: :meth:`orchestrator.model.material.Law.parameter_table`), in the order the generator declares them.
+#: The fingertips' initial centres ``c{f}{ax}0`` are written per body.
 GRASP_BODY_PARAMETERS: tuple[Variable, ...] = (
-    _p("E", "Pa", PAPER_FOAM.E, "Young's modulus of the object", min=0, group="material"),
-    _p("nu", "1", PAPER_FOAM.nu, "Poisson's ratio of the object (contact law, eq. 7)", min=-1, max=0.5, group="material"),
-    _p("beta", "1", 1.0, "Cubic hardening of the edge springs", min=0, group="material"),
-    _p("alpha", "1", None, "Network calibration of this mesh (orchestrator.model.network.calibrate_alpha)", min=0, group="material"),
     _p("rho", "kg/m3", FOAM_DENSITY, "Density of the object", min=0, group="material"),
-    _p("zetaEdge", "1", 0.5, "Damping ratio of the edge dampers", min=0, group="material"),
+    _p("zetaEdge", "1", 0.5, "Damping ratio of the edge dampers (numerical relaxation)", min=0, group="material"),
     _p("massScale", "1", 1000.0, "Inertia scaling for quasi-static relaxation (gravity keeps the true mass)", min=1,
        group="material"),
     _p("g", "m/s2", 9.81, "Gravity, along -z", group="material"),
@@ -94,28 +91,35 @@ GRASP_BODY_PARAMETERS: tuple[Variable, ...] = (
 )
 GRASP_BODY_PARAMETER = {v.name: v for v in GRASP_BODY_PARAMETERS}
 
-#: The parameters of the compression-test specimens, in declaration order (``w``, ``h`` and ``alpha``
-#: are written per specimen).
+
+def law_parameters(law) -> tuple[Variable, ...]:
+    """The FMU parameters of a material law (its run-time parameters; structural exponents are
+    literals of the generated code), with the law's values as defaults."""
+    return tuple(Variable(p.name, "parameter", p.unit, float(getattr(law, p.name)), p.low, p.high, p.doc, "material")
+                 for p in law.parameter_table() if not p.even_integer)
+
+
+#: The parameters of the compression-test specimens besides the law's, in declaration order.
 COMPRESSION_PARAMETERS: tuple[Variable, ...] = (
-    _p("w", "m", None, "Specimen side or diameter", min=0),
-    _p("h", "m", None, "Specimen height", min=0),
-    _p("E", "Pa", PAPER_FOAM.E, "Young's modulus of the foam", min=0),
-    _p("beta", "1", 1.0, "Cubic hardening of the edge springs", min=0),
-    _p("alpha", "1", None, "Network calibration (orchestrator.model.network.calibrate_alpha at the default dimensions)", min=0),
-    _p("rho", "kg/m3", FOAM_DENSITY, "Density of the foam", min=0),
+    _p("rho", "kg/m3", FOAM_DENSITY, "Density of the specimen (numerical: the test is quasi-static)", min=0),
     _p("d", "1/s", 2.5e4, "Mass-proportional damping (about critical for the first mode of a 40 mm specimen)", min=0),
-    _p("g", "m/s2", 9.81, "Gravity"),
     _p("fCrit", "Hz", 100.0, "Cut-off of the filter smoothing the platen motion", min=0),
 )
 COMPRESSION_PARAMETER = {v.name: v for v in COMPRESSION_PARAMETERS}
 
 
 def default(name: str) -> float:
-    """The default of a grasp-body parameter (FMU name), SI."""
-    start = GRASP_BODY_PARAMETER[name].start
-    if start is None:
-        raise KeyError(f"{name} has no common default (it is written per body)")
-    return start
+    """The default of a grasp-body parameter (FMU name), SI; the material law's parameters are the
+    paper foam's (E, nu) or the law's own defaults."""
+    if name in GRASP_BODY_PARAMETER:
+        return GRASP_BODY_PARAMETER[name].start
+    from .material import LAWS
+
+    for law in LAWS.values():
+        for p in law.parameter_table():
+            if p.name == name:
+                return p.default
+    raise KeyError(f"{name} is not a grasp-body parameter")
 
 
 # ------------------------------------------------------------------------------------------ ports

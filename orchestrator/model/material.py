@@ -69,6 +69,10 @@ __all__ = [
     "flop_total",
     "log",
     "make_law",
+    "law_document",
+    "law_from_document",
+    "shape_parameters",
+    "DEFAULT_LAW",
     "parameter",
     "r_squared",
     "trace_power",
@@ -354,7 +358,7 @@ class Law:
     name: ClassVar[str] = ""
 
     E: float = parameter(PAPER_FOAM.E, "Pa", 1.0, 1e11, "Young's modulus at small strain")
-    nu: float = parameter(0.39, "1", 0.0, 0.495, "Poisson's ratio at small strain")
+    nu: float = parameter(PAPER_FOAM.nu, "1", 0.0, 0.495, "Poisson's ratio at small strain")
 
     def __post_init__(self):
         for f in fields(self):
@@ -633,13 +637,68 @@ class Yeoh(Law):
 LAWS: dict[str, type[Law]] = {cls.name: cls for cls in (NeoHookean, Hyperfoam, Yeoh)}
 
 
+DEFAULT_LAW = "neo_hookean"
+
+
 def make_law(name: str, **params) -> Law:
-    """The law ``name`` ('neo_hookean', 'hyperfoam', 'yeoh') with the given parameters (SI)."""
+    """The law ``name`` ('neo_hookean', 'hyperfoam', 'yeoh') with the given parameters (SI).
+    ValueError naming the parameter when one is unknown to the law or out of its range."""
     try:
         cls = LAWS[name]
     except KeyError:
         raise ValueError(f"unknown law {name!r}; known: {', '.join(LAWS)}") from None
+    known = {p.name for p in cls.parameter_table()}
+    for key in params:
+        if key not in known:
+            raise ValueError(f"{key} is not a parameter of the {name} law (it has {', '.join(sorted(known))})")
     return cls(**params)
+
+
+def shape_parameters() -> dict[str, ParameterSpec]:
+    """Every law's parameters besides E and nu (name -> spec; a name means the same in every law)."""
+    out: dict[str, ParameterSpec] = {}
+    base = {p.name for p in Law.parameter_table()}
+    for cls in LAWS.values():
+        for p in cls.parameter_table():
+            if p.name not in base:
+                out.setdefault(p.name, p)
+    return out
+
+
+#: how a law is written in a material.yaml (``softgrasp identify`` writes it, scenarios read it):
+#: ``law`` (its name), ``E_Pa``, ``nu`` and the law's shape parameters by name
+MATERIAL_KEYS = {"law": "law", "E": "E_Pa", "nu": "nu"}
+
+
+def law_document(law: Law) -> dict:
+    """The material-file entries of ``law`` (plain floats, exponents as integers)."""
+    doc = {"law": law.name, "E_Pa": float(law.E), "nu": float(law.nu)}
+    for p in law.parameter_table():
+        if p.name not in ("E", "nu"):
+            value = getattr(law, p.name)
+            doc[p.name] = int(value) if p.even_integer else float(value)
+    return doc
+
+
+def law_from_document(doc: dict) -> Law:
+    """The law of a material-file mapping (see :func:`law_document`); a file without ``law`` is the
+    default law. ValueError with the key when an entry is missing, unknown or out of range."""
+    if "beta" in doc and "law" not in doc:
+        raise ValueError("beta is the cubic edge hardening of the old mass-spring body, which this version no longer "
+                         "has: identify the material again (softgrasp identify writes law, E_Pa, nu and the law's "
+                         "shape parameters)")
+    name = doc.get("law", DEFAULT_LAW)
+    if name not in LAWS:
+        raise ValueError(f"law: unknown law {name!r}; known: {', '.join(LAWS)}")
+    if "E_Pa" not in doc:
+        raise ValueError("E_Pa is missing")
+    params = {"E": doc["E_Pa"]}
+    if "nu" in doc:
+        params["nu"] = doc["nu"]
+    for p in LAWS[name].parameter_table():
+        if p.name not in ("E", "nu") and p.name in doc:
+            params[p.name] = doc[p.name]
+    return make_law(name, **params)
 
 
 # --------------------------------------------------------------------------------------------------

@@ -1,170 +1,370 @@
-"""Generate Modelica models of mass-spring bodies from tetrahedral meshes.
+"""Generate Modelica models of deformable bodies from tetrahedral meshes.
+
+The body law is the hyperelastic tetrahedral network of :mod:`orchestrator.model.tet_network`: the
+squared edge lengths of each tetrahedron give the invariants I1, I2 of its right Cauchy-Green tensor,
+the signed volume gives J, and a law of :mod:`orchestrator.model.material` (neo-Hookean, hyperfoam,
+Yeoh) gives W_1, W_2, W_J; the node forces are edge tensions (central forces along the edges) plus
+the volume force of each tetrahedron (Teschner et al. 2004). The law's derivatives are written by
+running the law's own Python code on :class:`~orchestrator.model.modelica.Expr` symbols, so the
+generated model and the numpy mirror share one implementation. Its run-time parameters (E, nu and
+the law's shape parameters) are FMU parameters; the law's structural exponents are literals.
 
 rumoca 0.9.20 cannot index through arrays (``x[edges[e, 1]]``), slice in equations, apply
 per-element modifiers or run connect-based networks of this size, so the generator writes what it
-compiles well: one scalar equation per node coordinate and per edge, with literal indices and
-literal ``start`` values, calling the library's constitutive functions. The output is standard
-Modelica (OpenModelica and Dymola read it too). Never edit generated files: change this module and
-regenerate (``softgrasp build-fmus``); a test fails when a committed file is stale.
+compiles well: scalar equations with literal indices and literal ``start`` values. Integer powers
+are written as products (rumoca writes every ``^`` as a libm pow call), position differences as
+``(X_j - X_i) + (u_j - u_i)``. The output is standard Modelica (OpenModelica and Dymola read it
+too). Never edit generated files: change this module and regenerate (``softgrasp build-fmus``).
 
-Kinematics are written as displacements ``u`` from the rest positions ``X0`` (parameters), so start
-values are literal zeros and the rest geometry may depend on parameters (specimen dimensions).
-Parameter declarations come from :mod:`orchestrator.model.interface`; the text is assembled by
-:class:`orchestrator.model.modelica.ModelWriter`, one emitter per section of the model.
+Kinematics are written as displacements ``u`` from the rest positions (literals), so start values
+are literal zeros. Parameter declarations come from :mod:`orchestrator.model.interface`; the text
+is assembled by :class:`orchestrator.model.modelica.ModelWriter`, one emitter per section.
 """
 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, fields
 
 import numpy as np
 
 from .interface import (AXES, COMPRESSION_PARAMETER, GRASP_BODY_OUTPUTS, GRASP_BODY_PARAMETERS, TABLE_HEIGHT,
-                        fingertip_command, fingertip_start, out)
-from .modelica import ModelWriter, lit, num, sum_of
-from .network import Network, calibrate_alpha, lattice_box, square_to_disk
+                        fingertip_command, fingertip_start, law_parameters, out)
+from .material import Hyperfoam, Law
+from .modelica import Expr, ModelWriter, lit, num, sum_of
+from .network import Network
+from .tet_network import TET_EDGES, TetNetwork
 
-GENERATOR_VERSION = "3"
+GENERATOR_VERSION = "4"
 PI = "3.14159265358979323846"
+#: J below this is taken as this in the law (a dynamic step that nearly inverts a tetrahedron
+#: gets the barrier's large restoring force instead of a NaN)
+J_FLOOR = 1e-6
 
+
+# ----------------------------------------------------------------------------- the body law
+
+#: the law's derived moduli, declared once per model as variables (rumoca 0.9.20 freezes a
+#: parameter bound to other parameters at their defaults)
+_DERIVED = {"mu0": ("Pa", "E/(2*(1 + nu))", "initial shear modulus"),
+            "lame": ("Pa", "E*nu/((1 + nu)*(1 - 2*nu))", "initial Lame constant"),
+            "kBulk": ("Pa", "E/(3*(1 - 2*nu))", "initial bulk modulus"),
+            "betaFoam": ("1", "nu/(1 - 2*nu)", "hyperfoam's beta")}
+
+
+def law_view(law: Law) -> Law:
+    """``law`` with its run-time parameters as model variables and its derived moduli as the
+    model's derived variables (:data:`_DERIVED`); structural exponents stay literals. Running
+    ``derivatives`` on it writes Modelica expressions."""
+    cls = type(law)
+    overrides = {"mu": property(lambda self: Expr.var("mu0")), "lame": property(lambda self: Expr.var("lame")),
+                 "bulk": property(lambda self: Expr.var("kBulk")), "__post_init__": lambda self: None}
+    if isinstance(law, Hyperfoam):
+        overrides["beta"] = property(lambda self: Expr.var("betaFoam"))
+
+        def terms(self):
+            mu0, frac2 = Expr.var("mu0"), Expr.var("frac2")
+            out = [(int(law.alpha), (1.0 - frac2) * mu0 if law.alpha2 else mu0)]
+            if law.alpha2:
+                out.append((int(law.alpha2), frac2 * mu0))
+            return out
+
+        overrides["terms"] = terms
+    view_cls = type(f"{cls.__name__}View", (cls,), overrides)
+    view = object.__new__(view_cls)
+    structural = {p.name for p in law.parameter_table() if p.even_integer}
+    for f in fields(cls):
+        value = getattr(law, f.name) if f.name in structural or not f.metadata else Expr.var(f.name)
+        object.__setattr__(view, f.name, value)
+    return view
+
+
+def _depends(x, names: set[str]) -> bool:
+    return isinstance(x, Expr) and bool(x.names & names)
+
+
+class _Law:
+    """Writes a tetrahedral body's elastic node forces for one law into a model: per tetrahedron
+    J (and I1, I2 where the law needs them) and the law's W_1, W_2, W_J; per edge the tension;
+    per node and axis the net elastic force ``fs{ax}{i}`` (plus the edge dampers)."""
+
+    def __init__(self, w: ModelWriter, law: Law, tets: TetNetwork, edges: np.ndarray, diff, vdiff):
+        self.w, self.law, self.net = w, law, tets
+        self.edges = edges
+        self.edge_of = {(int(i), int(j)): e for e, (i, j) in enumerate(edges)}
+        self.diff, self.vdiff = diff, vdiff           # (i, j, a) -> Expr text of x_j - x_i (v_j - v_i)
+        self.view = law_view(law)
+        I1, I2, J = Expr.var("I1"), Expr.var("I2"), Expr.var("J")
+        W1, W2, WJ = self.view.derivatives(I1, I2 if law.uses_I2 else None, J)
+        inv = {"I1", "I2", "J"}
+        self.w1_constant = not _depends(W1, inv)
+        self.w1_const = W1
+        self.uses_I2 = bool(law.uses_I2)
+        self.needs_I1 = _depends(W1, {"I1"}) or _depends(W2, {"I1"}) or _depends(WJ, {"I1"})
+
+    def derived(self) -> None:
+        """The derived moduli the law reads, and W_1 when it is a constant."""
+        probe = set()
+        I1, I2, J = Expr.var("I1"), Expr.var("I2"), Expr.var("J")
+        for x in self.view.derivatives(I1, I2 if self.uses_I2 else None, J):
+            if isinstance(x, Expr):
+                probe |= x.names
+        for name, (unit, binding, doc) in _DERIVED.items():
+            if name in probe:
+                self.w.decl(name, unit=unit, binding=binding, doc=doc)
+        if self.w1_constant:
+            self.w.decl("w1c", unit="Pa", binding=Expr.of(self.w1_const).text, doc="dW/dI1, a constant of this law")
+
+    def _s(self, e: int) -> str:
+        return f"s{e}"
+
+    def emit(self, node_terms: dict, damping: str | None, node_volume: np.ndarray, edge_volume: np.ndarray) -> None:
+        """Append the elastic (and edge-damping) force terms of every node to ``node_terms[(i, a)]``."""
+        w, net = self.w, self.net
+        n_edges = len(self.edges)
+        need_s = self.needs_I1 or self.uses_I2 or damping is not None or not self.w1_constant
+        if need_s:
+            for e in range(n_edges):
+                w.decl(self._s(e), unit="m2", doc=f"squared length of edge {e}")
+        tension_terms: dict[int, list[str]] = {e: [] for e in range(n_edges)}
+        for t, tet in enumerate(net.tets):
+            self._tet(t, [int(n) for n in tet], node_terms, tension_terms)
+        L0sq = np.einsum("ec,ec->e", *(2 * [net.nodes[self.edges[:, 1]] - net.nodes[self.edges[:, 0]]]))
+        for e, (i, j) in enumerate(self.edges):
+            i, j = int(i), int(j)
+            d = [self.diff(i, j, a) for a in range(3)]
+            if need_s:
+                w.eq(self._s(e), " + ".join(f"{x}*{x}" for x in d))
+            terms = list(tension_terms[e])
+            if self.w1_constant:
+                C = sum(2.0 * net.volume[t] * net.i1_coeff[t, k] for t, k in self._users[e])
+                terms.append(f"w1c*{num(C)}")
+            if damping is not None:
+                rate = " + ".join(f"{d[a]}*{self.vdiff(i, j, a)}" for a in range(3))
+                cfac = math.sqrt(edge_volume[e] / L0sq[e] * (node_volume[i] + node_volume[j]) / 4)
+                terms.append(f"{damping}*{lit(cfac)}*({rate})/{self._s(e)}")
+            w.decl(f"t{e}", unit="N/m", doc=f"tension per length of edge {e}")
+            w.eq(f"t{e}", sum_of(terms))
+            for a in range(3):
+                node_terms[(i, a)].append(f"t{e}*{d[a]}")
+                node_terms[(j, a)].append(f"-t{e}*{d[a]}")
+
+    @property
+    def _users(self) -> dict[int, list[tuple[int, int]]]:
+        if not hasattr(self, "_users_cache"):
+            users: dict[int, list[tuple[int, int]]] = {e: [] for e in range(len(self.edges))}
+            for t, tet in enumerate(self.net.tets):
+                for k, (a, b) in enumerate(TET_EDGES):
+                    i, j = sorted((int(tet[a]), int(tet[b])))
+                    users[self.edge_of[(i, j)]].append((t, k))
+            self._users_cache = users
+        return self._users_cache
+
+    def _tet(self, t: int, n: list[int], node_terms: dict, tension_terms: dict) -> None:
+        w, net, law = self.w, self.net, self.law
+        edges = []
+        for a, b in TET_EDGES:
+            i, j = sorted((n[a], n[b]))
+            edges.append(self.edge_of[(i, j)])
+        s = [Expr.var(self._s(e)) for e in edges]
+        # local edge vectors from node 0 (d_k = x_k - x_0, k = 1..3) and the cofactor rows
+        d = [[self.diff(n[0], n[k], a) for a in range(3)] for k in (1, 2, 3)]
+        cross = []
+        for (p, q) in ((1, 2), (2, 0), (0, 1)):
+            u, v = d[p], d[q]
+            cross.append([f"{u[1]}*{v[2]} - {u[2]}*{v[1]}", f"{u[2]}*{v[0]} - {u[0]}*{v[2]}",
+                          f"{u[0]}*{v[1]} - {u[1]}*{v[0]}"])
+        for k in range(3):
+            for a, ax in enumerate(AXES):
+                w.decl(f"x{t}_{k}{ax}", doc=f"cofactor of node {n[k + 1]} in tetrahedron {t}")
+                w.eq(f"x{t}_{k}{ax}", cross[k][a])
+        w.decl(f"J{t}", doc=f"volume ratio of tetrahedron {t} (signed)")
+        w.eq(f"J{t}", f"({' + '.join(f'{d[0][a]}*x{t}_0{AXES[a]}' for a in range(3))})*{lit(1.0 / (6.0 * net.volume[t]))}")
+        I1 = I2 = None
+        if self.needs_I1 or not self.w1_constant or self.uses_I2:
+            w.decl(f"I1_{t}", doc=f"first invariant of C in tetrahedron {t}")
+            w.eq(f"I1_{t}", sum_of([f"{num(net.i1_coeff[t, k])}*{s[k].text}" for k in range(6)]))
+            I1 = Expr.var(f"I1_{t}")
+        g = None
+        if self.uses_I2:
+            g = []
+            for k in range(6):
+                w.decl(f"g{t}_{k}", doc=f"dI2/ds of edge {k} of tetrahedron {t}")
+                w.eq(f"g{t}_{k}", sum_of([f"{num(net.i2_coeff[t, k, f])}*{s[f].text}" for f in range(6)]))
+                g.append(Expr.var(f"g{t}_{k}"))
+            w.decl(f"I2_{t}", doc=f"second invariant of C in tetrahedron {t}")
+            w.eq(f"I2_{t}", "0.5*(" + " + ".join(f"{s[k].text}*{g[k].text}" for k in range(6)) + ")")
+            I2 = Expr.var(f"I2_{t}")
+        Jf = Expr(f"max(J{t}, {lit(J_FLOOR)})", 3, frozenset((f"J{t}",)))
+        W1, W2, WJ = self.view.derivatives(I1 if I1 is not None else Expr.var("I1unused"), I2, Jf)
+        w.decl(f"h{t}", unit="Pa", doc=f"dW/dJ / 6 of tetrahedron {t}")
+        w.eq(f"h{t}", (Expr.of(WJ) * (1.0 / 6.0)).text)
+        if not self.w1_constant or g is not None:
+            if not self.w1_constant:
+                w.decl(f"w1_{t}", unit="Pa", doc=f"dW/dI1 of tetrahedron {t}")
+                w.eq(f"w1_{t}", Expr.of(W1).text)
+            if g is not None:
+                w.decl(f"w2_{t}", unit="Pa", doc=f"dW/dI2 of tetrahedron {t}")
+                w.eq(f"w2_{t}", Expr.of(W2).text)
+            V2 = 2.0 * net.volume[t]
+            for k in range(6):
+                parts = []
+                if not self.w1_constant:
+                    parts.append(f"w1_{t}*{num(V2 * net.i1_coeff[t, k])}")
+                if g is not None:
+                    parts.append(f"w2_{t}*{num(V2)}*g{t}_{k}")
+                tension_terms[edges[k]].append(" + ".join(parts) if len(parts) == 1 else f"({' + '.join(parts)})")
+        # the volume force -(W_J/6) cofactor on nodes 1..3, its opposite on node 0
+        for k in range(3):
+            for a, ax in enumerate(AXES):
+                node_terms[(n[k + 1], a)].append(f"-h{t}*x{t}_{k}{ax}")
+                node_terms[(n[0], a)].append(f"h{t}*x{t}_{k}{ax}")
+
+
+# ----------------------------------------------------------------------------- compression specimens
 
 @dataclass(frozen=True)
 class Specimen:
-    """A compression specimen: a unit-size lattice scaled by parameters (sx, sy, sz)."""
+    """A meshed compression specimen (SI): a gmsh cylinder (axis z) or cube, its mesh, the law and
+    the platen contact (``bonded``: the platens hold the faces; else frictionless)."""
 
     model_name: str
     shape: str                   # "cube" or "cylinder"
-    cells: tuple[int, int, int]
-    network: Network             # unit specimen: width 1 (x, y in [-1/2, 1/2]), height 1 (z in [0, 1])
-    alpha: float                 # calibration at the default dimensions
+    width: float                 # m, side or diameter
+    height: float                # m
+    nodes: np.ndarray            # (N, 3), bottom at z = 0
+    tets: np.ndarray             # (M, 4)
+    law: Law
+    bonded: bool = False
+
+    @property
+    def area(self) -> float:
+        return self.width ** 2 if self.shape == "cube" else math.pi * self.width ** 2 / 4
 
 
-def compression_specimen(shape: str, cells: int = 3, width: float = 0.04, height: float = 0.04) -> Specimen:
-    """Unit lattice of a cube (Kuhn tetrahedra) or a cylinder (the same lattice mapped onto a disk)."""
-    nodes, tets = lattice_box((cells, cells, cells), (1.0, 1.0, 1.0))
-    if shape == "cylinder":
-        nodes[:, :2] = square_to_disk(2 * nodes[:, :2]) / 2
-    elif shape != "cube":
+def compression_specimen(shape: str, width: float = 0.04, height: float = 0.04, *, law: Law | None = None,
+                         target_nodes: int = 120, bonded: bool = False, name: str | None = None) -> Specimen:
+    """The meshed specimen of a compression test (gmsh, deterministic), bottom on z = 0."""
+    from ..geometry.meshing import mesh_primitive
+    from .material import NeoHookean
+
+    if shape == "cube":
+        if abs(width - height) > 1e-12:
+            mesh = mesh_primitive("box", {"x": width, "y": width, "z": height}, target_nodes=target_nodes)
+        else:
+            mesh = mesh_primitive("cube", {"edge": width}, target_nodes=target_nodes)
+    elif shape == "cylinder":
+        mesh = mesh_primitive("cylinder", {"radius": width / 2, "length": height, "axis": "z"}, target_nodes=target_nodes)
+    else:
         raise ValueError(f"unknown specimen shape {shape!r}")
-    unit = Network.from_tets(nodes, tets)
-    scaled = Network.from_tets(nodes * np.array([width, width, height]), tets)
-    name = "CompressionTest" + shape.capitalize()
-    alpha = calibrate_alpha(scaled, axes=(2,))  # loaded along z only
-    if shape == "cylinder":
-        # the mapped lattice is a polygonal prism a few % smaller than the cylinder: calibrate so the
-        # platen force is that of a true cylinder of the given diameter with modulus E
-        alpha *= (np.pi / 4) / unit.node_volume.sum()
-    return Specimen(name, shape, (cells, cells, cells), unit, alpha)
+    nodes = np.asarray(mesh.nodes) - np.array([0.0, 0.0, float(np.min(mesh.nodes[:, 2]))])
+    return Specimen(name or "CompressionTest" + shape.capitalize(), shape, width, height, nodes,
+                    np.asarray(mesh.tets), law or NeoHookean(), bonded)
 
 
-def compression_test_model(spec: Specimen, width: float = 0.04, height: float = 0.04) -> str:
-    """Modelica text of a frictionless-platen compression test on ``spec``.
+def compression_test_model(spec: Specimen) -> str:
+    """Modelica text of a compression test of ``spec`` between rigid platens.
 
-    Bottom nodes (z = 0) rest on a fixed platen (z fixed, x and y free), top nodes (z = h) move with
-    the upper platen, whose displacement ``dRef`` (positive compresses) is an input smoothed by a
-    critically damped filter. Every other node is a point mass under its springs, mass-proportional
-    damping and gravity. Outputs: platen force (positive in compression), displacement, nominal
-    strain and stress, and the lateral strain (best-fit uniform radial expansion of all nodes).
+    Bottom nodes (z = 0) rest on the fixed platen, top nodes (z = h) move with the upper platen, whose
+    displacement ``dRef`` (positive compresses) is an input smoothed by a critically damped filter;
+    with frictionless platens the face nodes slide freely in x and y, bonded platens hold them. Every
+    other node is a point mass under the body law (the grasp bodies' law, same code) with
+    mass-proportional damping. Outputs: platen force (positive in compression), displacement,
+    nominal strain and stress, and the lateral strain (least-squares radial expansion of the nodes
+    at mid-height).
     """
-    net = spec.network
-    X = net.nodes
-    N, E = len(X), len(net.edges)
-    bottom = set(np.flatnonzero(X[:, 2] < 1e-9).tolist())
-    top = set(np.flatnonzero(X[:, 2] > 1 - 1e-9).tolist())
-    area = "w^2" if spec.shape == "cube" else f"{PI}*w^2/4"
-    dims = "side" if spec.shape == "cube" else "diameter"
-    w = ModelWriter(spec.model_name, f"Rigid frictionless platen compressing a {spec.shape} specimen of the mass-spring "
-                    f"foam ({N} nodes, {E} springs)", GENERATOR_VERSION)
-    P = COMPRESSION_PARAMETER
-    w.param(P["w"], width, doc=f"Specimen {dims}")
-    w.param(P["h"], height)
-    for name in ("E", "beta"):
-        w.param(P[name])
-    w.param(P["alpha"], spec.alpha)
-    for name in ("rho", "d", "g", "fCrit"):
-        w.param(P[name])
+    X = spec.nodes
+    net = TetNetwork.from_arrays(X, spec.tets)
+    edges = net.edges
+    N = len(X)
+    h_tol = 1e-9 * spec.height
+    bottom = set(np.flatnonzero(X[:, 2] < h_tol).tolist())
+    top = set(np.flatnonzero(X[:, 2] > spec.height - h_tol).tolist())
+    w = ModelWriter(spec.model_name, f"Rigid {'bonded' if spec.bonded else 'frictionless'} platens compressing a "
+                    f"{spec.shape} specimen ({N} nodes, {len(spec.tets)} tetrahedra, {type(spec.law).__name__})",
+                    GENERATOR_VERSION)
+    for v in law_parameters(spec.law):
+        w.param(v)
+    for name in ("rho", "d", "fCrit"):
+        w.param(COMPRESSION_PARAMETER[name])
     w.decl("dRef", prefix="input", unit="m", start="0", doc="Prescribed platen displacement, positive compresses")
     w.decl("platen", unit="m", start="0", fixed=True, doc="Platen displacement (state)")
     w.decl("platenRate", unit="m/s", start="0", fixed=True, doc="Platen velocity (state)")
     for name, unit, doc in (("displacement", "m", "Platen displacement"), ("velocity", "m/s", "Platen velocity"),
                             ("force", "N", "Platen force, positive in compression"),
                             ("strain", "1", "Nominal strain displacement/h"), ("stress", "Pa", "Nominal stress force/area"),
-                            ("lateralStrain", "1", "Best-fit uniform lateral strain of the specimen")):
+                            ("lateralStrain", "1", "Best-fit uniform lateral strain of the specimen at mid-height")):
         w.decl(name, prefix="output", unit=unit, doc=doc)
-    # Derived quantities are variables, not parameters: rumoca 0.9.20 evaluates a parameter bound
-    # to other parameters once, at their defaults, so setting w, h, E or rho would not reach it.
-    w.decl("area", unit="m2", binding=area, doc="Cross-section")
-    w.decl("vs", unit="m3", binding="w*w*h", doc="Volume scale of the unit lattice")
-    w.decl("ms", unit="kg", binding="rho*vs", doc="Mass scale of the unit lattice")
-    moving = {}
+    face = bottom | top
+    free = {}
     for i in range(N):
         for a, ax in enumerate(AXES):
-            if ax == "z" and i in bottom:
-                moving[(i, a)] = None  # fixed: u = 0
-            elif ax == "z" and i in top:
-                moving[(i, a)] = "top"
+            if (a == 2 and i in face) or (spec.bonded and i in face):
+                free[(i, a)] = False
             else:
-                moving[(i, a)] = "free"
+                free[(i, a)] = True
                 w.state(f"u{ax}{i}", "m")
                 w.state(f"v{ax}{i}", "m/s")
-    for e in range(E):
-        w.decl(f"L0_{e}", unit="m", doc=f"Rest length of spring {e}")
-        w.decl(f"k{e}", unit="N/m", doc=f"Stiffness of spring {e}")
-        w.decl(f"L{e}", unit="m", doc=f"Length of spring {e}")
-        w.decl(f"t{e}", unit="N/m", doc=f"Tension per length of spring {e}")
-    w.decl("fTop", unit="N", doc="Sum of spring forces on the top nodes along z")
 
-    def rest(i: int, a: int) -> str:
-        return f"{num(X[i, a])}*{'h' if a == 2 else 'w'}"
+    def u(i: int, a: int) -> tuple[int, str] | None:
+        """Displacement of node i along a as (sign, variable), None when fixed."""
+        if free[(i, a)]:
+            return (1, f"u{AXES[a]}{i}")
+        return (-1, "platen") if (a == 2 and i in top) else None
 
-    def pos(i: int, a: int) -> str:
-        kind = moving[(i, a)]
-        if kind is None:
-            return rest(i, a)
-        if kind == "top":
-            return f"({rest(i, a)} - platen)"
-        return f"({rest(i, a)} + u{AXES[a]}{i})"
+    def diff(i: int, j: int, a: int) -> str:
+        """x_j - x_i along a: the rest literal plus the displacement difference."""
+        coef: dict[str, int] = {}
+        for sign, term in ((1, u(j, a)), (-1, u(i, a))):
+            if term is not None:
+                coef[term[1]] = coef.get(term[1], 0) + sign * term[0]
+        plus = [v for v, c in coef.items() if c == 1]
+        minus = [v for v, c in coef.items() if c == -1]
+        rest = X[j, a] - X[i, a]
+        parts = [num(rest)] if rest != 0 else []
+        text = " + ".join(parts + plus) + "".join(f" - {v}" for v in minus)
+        if not parts and not plus:
+            text = "-" + " - ".join(minus) if minus else "0"
+        return f"({text})"
 
+    law = _Law(w, spec.law, net, edges, diff, lambda i, j, a: "0")
+    law.derived()
+    w.decl("area", unit="m2", binding=lit(spec.area), doc="Cross-section of the specimen")
+    w.decl("fTop", unit="N", doc="Sum of the elastic forces on the top nodes along z")
     w.der("platen", "platenRate")
     w.der("platenRate", f"(2*{PI}*fCrit)^2*(dRef - platen) - 2*(2*{PI}*fCrit)*platenRate")
     w.eq("displacement", "platen")
     w.eq("velocity", "platenRate")
     node_terms: dict[tuple[int, int], list[str]] = {(i, a): [] for i in range(N) for a in range(3)}
-    for e, (i, j) in enumerate(net.edges):
-        d0 = X[j] - X[i]
-        w.eq(f"L0_{e}", f"sqrt(({num(d0[0])}*w)^2 + ({num(d0[1])}*w)^2 + ({num(d0[2])}*h)^2)")
-        w.eq(f"k{e}", f"alpha*E*{lit(net.edge_volume[e])}*vs/L0_{e}^2")
-        dx = [f"({pos(j, a)} - {pos(i, a)})" for a in range(3)]
-        w.eq(f"L{e}", "sqrt(" + " + ".join(f"{d}^2" for d in dx) + ")")
-        w.eq(f"t{e}", f"Functions.edgeSpringForce(L{e}, L0_{e}, k{e}, beta)/L{e}")
-        for a in range(3):
-            node_terms[(i, a)].append(f"t{e}*{dx[a]}")
-            node_terms[(j, a)].append(f"-t{e}*{dx[a]}")
-    for i in range(N):
-        for a, ax in enumerate(AXES):
-            if moving[(i, a)] != "free":
-                continue
-            grav = " - g" if ax == "z" else ""
-            w.der(f"u{ax}{i}", f"v{ax}{i}")
-            w.der(f"v{ax}{i}", f"({sum_of(node_terms[(i, a)])})/(ms*{lit(net.node_volume[i])}) - d*v{ax}{i}{grav}")
+    vol = Network.from_tets(X, spec.tets)
+    law.emit(node_terms, None, vol.node_volume, vol.edge_volume)
+    dofs = [(i, a) for i in range(N) for a in range(3) if free[(i, a)]]
+    for i, a in dofs:
+        w.decl(f"fs{AXES[a]}{i}", unit="N", doc=f"force of the body law on node {i}")
+    for i, a in dofs:
+        w.eq(f"fs{AXES[a]}{i}", sum_of(node_terms[(i, a)]))
+    for i, a in dofs:
+        ax = AXES[a]
+        w.der(f"u{ax}{i}", f"v{ax}{i}")
+        w.der(f"v{ax}{i}", f"fs{ax}{i}/(rho*{lit(vol.node_volume[i])}) - d*v{ax}{i}")
+    # the platen reaction: the body pushes the top nodes up (+z) in compression
     w.eq("fTop", sum_of([t for i in sorted(top) for t in node_terms[(i, 2)]]))
     w.eq("force", "fTop")
-    w.eq("strain", "displacement/h")
+    w.eq("strain", f"displacement/{lit(spec.height)}")
     w.eq("stress", "force/area")
-    # lateral strain: least-squares uniform expansion of x, y about the axis, over all nodes with free x, y
-    terms = [f"{num(X[i, 0])}*ux{i} + {num(X[i, 1])}*uy{i}" for i in range(N) if np.hypot(X[i, 0], X[i, 1]) > 1e-12]
-    den = sum(X[i, 0] ** 2 + X[i, 1] ** 2 for i in range(N))
-    w.eq("lateralStrain", f"({' + '.join(terms)})/({lit(den)}*w)")
+    mid = [i for i in range(N) if i not in face and np.hypot(X[i, 0] - X[:, 0].mean(), X[i, 1] - X[:, 1].mean()) > 1e-12]
+    cx, cy = float(X[:, 0].mean()), float(X[:, 1].mean())
+    terms = [f"{num(X[i, 0] - cx)}*ux{i} + {num(X[i, 1] - cy)}*uy{i}" for i in mid if free[(i, 0)]]
+    den = sum((X[i, 0] - cx) ** 2 + (X[i, 1] - cy) ** 2 for i in mid if free[(i, 0)])
+    w.eq("lateralStrain", f"({' + '.join(terms)})/{lit(den)}" if terms else "0")
     return w.text(experiment="StartTime = 0, StopTime = 0.2, Interval = 0.001", info=(
-        f"<p>A {spec.shape} specimen of the mass-spring foam ({N} nodes, {E} edge springs on a {spec.cells[0]}x"
-        f"{spec.cells[1]}x{spec.cells[2]} lattice of Kuhn tetrahedra{', mapped onto a disk' if spec.shape == 'cylinder' else ''}) "
-        "between rigid frictionless platens. The bottom nodes rest on the fixed platen (z fixed, x and y free), the top "
-        "nodes follow the upper platen, whose displacement <code>dRef</code> (positive compresses) passes a critically "
-        "damped filter of cut-off <code>fCrit</code>. Edge law: <code>Functions.edgeSpringForce</code> with "
-        "k<sub>e</sub> = &alpha; E V<sub>e</sub>/L<sub>0</sub><sup>2</sup>. Outputs: the platen force, the nominal "
-        "strain and stress, and the best-fit uniform lateral strain.</p>\n<p>Generated by orchestrator/model/modelgen.py; "
-        "regenerate with <code>softgrasp build-fmus</code>, never edit.</p>"))
+        f"<p>A {spec.shape} specimen ({spec.width * 1e3:g} mm x {spec.height * 1e3:g} mm, {N} nodes, "
+        f"{len(spec.tets)} tetrahedra of a gmsh mesh) between rigid {'bonded' if spec.bonded else 'frictionless'} "
+        "platens. The bottom nodes rest on the fixed platen, the top nodes follow the upper platen, whose displacement "
+        "<code>dRef</code> (positive compresses) passes a critically damped filter of cut-off <code>fCrit</code>. "
+        f"Body law: {type(spec.law).__name__} on the tetrahedral network (the grasp bodies' law). Outputs: the platen "
+        "force, the nominal strain and stress, and the lateral strain.</p>\n<p>Generated by "
+        "orchestrator/model/modelgen.py; regenerate with <code>softgrasp build-fmus</code>, never edit.</p>"))
 
 
 # ----------------------------------------------------------------------------- grasp body
@@ -176,18 +376,18 @@ class GraspBodySpec:
     ``contact_facets[f]`` lists the surface facets (rows of ``surface_faces``) that fingertip f may
     touch: the facets near its closing path (see :func:`orchestrator.sim.body.contact_candidates`).
     Restricting the candidates keeps the generated code lean (rumoca's cost grows quickly with the
-    equation count); the closing checks that no contact reaches the border of its candidate set.
-    ``table_nodes`` are the nodes that may touch the table (near the bottom at rest). ``network``
-    is the mass-spring network of ``nodes`` and ``tets`` (built once, by the caller).
+    equation count). ``table_nodes`` are the nodes that may touch the table (near the bottom at rest).
+    ``network`` holds the rest positions (object frame with the table at z = z_table), the edges and
+    the lumped volumes; ``law`` the body law (its structure; its parameter values are the defaults).
     """
 
     model_name: str
-    network: Network             # rest positions (object frame with the table at z = z_table), edges, volumes
+    network: Network
     tets: np.ndarray             # (M, 4)
     surface_faces: np.ndarray    # (F, 3) outward
     contact_facets: tuple[tuple[int, ...], ...]  # per finger
     table_nodes: tuple[int, ...]
-    alpha: float                 # network calibration (network.calibrate_alpha)
+    law: Law
     finger_starts: tuple[tuple[float, float, float], ...] = ((0.0, 0.0, 0.0),) * 3  # default initial centres
     z_table: float = 0.0
 
@@ -211,10 +411,12 @@ class _Body:
         self.faces = np.asarray(spec.surface_faces)
         self.vol = self.net.node_volume
         self.ext: dict[tuple[int, int], list[str]] = {}      # external force terms (fingers, table)
-        self.node_terms: dict[tuple[int, int], list[str]] = {}  # spring force terms
+        self.node_terms: dict[tuple[int, int], list[str]] = {(i, a): [] for i in range(len(self.X)) for a in range(3)}
         self.ext_nodes: list[int] = []
-        self.w = ModelWriter(spec.model_name, f"Mass-spring body ({len(self.X)} nodes, {len(self.net.edges)} springs) "
-                             "grasped by three hemispherical fingertips on a table", GENERATOR_VERSION)
+        self.w = ModelWriter(spec.model_name, f"Deformable body ({len(self.X)} nodes, {len(spec.tets)} tetrahedra, "
+                             f"{type(spec.law).__name__}) grasped by three hemispherical fingertips on a table",
+                             GENERATOR_VERSION)
+        self.law = _Law(self.w, spec.law, TetNetwork.from_arrays(self.X, spec.tets), self.net.edges, self.diff, self.vdiff)
 
     def p(self, i: int, a: int) -> str:
         """Position of node i along axis a: rest literal plus displacement state."""
@@ -224,33 +426,41 @@ class _Body:
     def v(i: int, a: int) -> str:
         return f"v{AXES[a]}{i}"
 
+    def diff(self, i: int, j: int, a: int) -> str:
+        """x_j - x_i along a, as (X_j - X_i) + (u_j - u_i)."""
+        rest = self.X[j, a] - self.X[i, a]
+        du = f"(u{AXES[a]}{j} - u{AXES[a]}{i})"
+        return f"({num(rest)} + {du})" if rest != 0 else du
+
+    @staticmethod
+    def vdiff(i: int, j: int, a: int) -> str:
+        return f"(v{AXES[a]}{j} - v{AXES[a]}{i})"
+
     def add_ext(self, i: int, a: int, term: str) -> None:
         self.ext.setdefault((i, a), []).append(term)
 
 
 def grasp_body_model(spec: GraspBodySpec) -> str:
-    """Modelica text of a tetrahedral mass-spring body held by three hemispherical fingertips on a table.
+    """Modelica text of a tetrahedral deformable body held by three hemispherical fingertips on a table.
 
     Physics (SI): node masses lumped from density and tetrahedron volumes, inertia scaled by
-    ``massScale`` for quasi-static relaxation while gravity acts on the true mass; nonlinear edge
-    springs (``Functions.edgeSpringForce``) with Kelvin-Voigt edge dampers of damping ratio
-    ``zetaEdge`` (relative motion only, so a falling body is not slowed); a rigid table at height
-    ``zTable`` (input) with penalty contact and regularised Coulomb friction on the bottom nodes;
-    three rigid hemispherical fingertips whose centres follow the inputs ``c{f}{x,y,z}Ref`` through a
-    critically damped filter. Each fingertip contacts the surface facets of its candidate set: per
-    facet the closest point to the sphere's centre (barycentric coordinates clamped to the facet, so
-    edges and vertices push too) and the penetration R - distance; a soft maximum over the facets
-    (weights (p/deltaRamp)^4) gives the penetration and normal that feed the contact law of eq. 4
-    once per finger (a point contact, as in the paper),
-    with stick/slip friction (eqs. 9-10) in rate form on a tangential deformation state ``w{f}``.
-    The finger's force is spread on the facet nodes by the same weights times the barycentric
-    coordinates.
+    ``massScale`` for quasi-static relaxation while gravity acts on the true mass; the body law of
+    ``spec.law`` on the tetrahedral network (see the module docstring), with Kelvin-Voigt edge
+    dampers of damping ratio ``zetaEdge`` (relative motion only, so a falling body is not slowed);
+    a rigid table at height ``zTable`` (input) with penalty contact and regularised Coulomb
+    friction on the bottom nodes; three rigid hemispherical fingertips whose centres follow the
+    inputs ``c{f}{x,y,z}Ref`` through a critically damped filter. Each fingertip contacts the surface
+    facets of its candidate set: per facet the closest point to the sphere's centre (barycentric
+    coordinates clamped to the facet, so edges and vertices push too) and the penetration
+    R - distance; a soft maximum over the facets (weights (p/deltaRamp)^4) gives the penetration and
+    normal that feed the contact law of eq. 4 once per finger (a point contact, as in the paper), with
+    stick/slip friction (eqs. 9-10) in rate form on a tangential deformation state ``w{f}``. The
+    finger's force is spread on the facet nodes by the same weights times the barycentric coordinates.
 
     rumoca 0.9.20 constraints honoured here: parameters bound to other parameters are frozen at
-    their defaults (so derived quantities are variables, or factored out of per-edge literals: the
-    spring law is linear in its stiffness, k_e = alpha*E*(V_e/L0^2)); function arguments are plain
-    variables, parameters or literals; der() appears only in its own equation (rates are variables);
-    no arrays. The sections are written by one emitter each, in this order.
+    their defaults (so derived quantities are variables); function arguments are plain variables,
+    parameters or literals; der() appears only in its own equation (rates are variables); no
+    arrays. The sections are written by one emitter each, in this order.
     """
     b = _Body(spec)
     _emit_parameters(b)
@@ -261,18 +471,19 @@ def grasp_body_model(spec: GraspBodySpec) -> str:
     for f, facets in enumerate(spec.contact_facets):
         _emit_contact(b, f, facets)
     _emit_table(b)
-    _emit_springs(b)
+    b.law.emit(b.node_terms, "cScale", b.vol, b.net.edge_volume)
     _emit_node_dynamics(b)
     _emit_object_outputs(b)
     return b.w.text(experiment="StartTime = 0, StopTime = 1, Interval = 0.001", info=(
-        f"<p>A tetrahedral mass-spring body ({len(b.X)} nodes, {len(b.net.edges)} edge springs) on a table, grasped by three "
-        "rigid hemispherical fingertips whose centres follow the inputs <code>c{f}{x,y,z}Ref</code> through a critically "
-        "damped filter. Each fingertip contacts the surface facets near its closing path; the facet penetrations feed the "
-        "contact law of Zaidi et al. 2020 (eqs. 4-8, <code>Functions.normalForce</code>) once per finger, with "
-        "stick/slip friction in rate form (eqs. 9-10). Inertia is scaled by <code>massScale</code> for quasi-static "
-        "relaxation; gravity acts on the true mass. Outputs per finger: force, normal and tangential force, "
-        "penetration, slip; for the object: centre of mass, net force and torque, kinetic energy.</p>\n<p>Generated by "
-        "orchestrator/model/modelgen.py for one mesh and grasp; never edit.</p>"))
+        f"<p>A tetrahedral deformable body ({len(b.X)} nodes, {len(spec.tets)} tetrahedra, law "
+        f"{type(spec.law).__name__}) on a table, grasped by three rigid hemispherical fingertips whose centres follow "
+        "the inputs <code>c{f}{x,y,z}Ref</code> through a critically damped filter. Each fingertip contacts the surface "
+        "facets near its closing path; the facet penetrations feed the contact law of Zaidi et al. 2020 (eqs. 4-8, "
+        "<code>Functions.normalForce</code>) once per finger, with stick/slip friction in rate form (eqs. 9-10). Inertia "
+        "is scaled by <code>massScale</code> for quasi-static relaxation; gravity acts on the true mass. Outputs per "
+        "finger: force, normal and tangential force, penetration, slip; for the object: centre of mass, net force and "
+        "torque, kinetic energy.</p>\n<p>Generated by orchestrator/model/modelgen.py for one mesh and grasp; never "
+        "edit.</p>"))
 
 
 def _output(w: ModelWriter, stem: str, f: int | None = None, ax: str | None = None, binding: str | None = None) -> None:
@@ -282,12 +493,15 @@ def _output(w: ModelWriter, stem: str, f: int | None = None, ax: str | None = No
 
 
 def _emit_parameters(b: _Body) -> None:
-    group = None
+    b.w.comment(_GROUP_HEADINGS["material"])
+    for v in law_parameters(b.spec.law):
+        b.w.param(v)
+    group = "material"
     for v in GRASP_BODY_PARAMETERS:
         if v.group != group:
             group = v.group
             b.w.comment(_GROUP_HEADINGS[group])
-        b.w.param(v, b.spec.alpha if v.name == "alpha" else None)
+        b.w.param(v)
     for f in range(3):
         for a, ax in enumerate(AXES):
             b.w.declarations.append(f"  parameter Real {fingertip_start(f, ax)}(unit = \"m\") = "
@@ -301,8 +515,8 @@ def _emit_derived(b: _Body) -> None:
     w.decl("K", binding="Functions.contactStiffness(Psi, R)", doc="eq. 6, N/m^n")
     w.decl("C", unit="N.s/m", binding="Functions.contactDamping(R, gamma)", doc="eq. 8")
     w.decl("omega", unit="rad/s", binding=f"2*{PI}*fCrit")
-    w.decl("kScale", unit="Pa", binding="alpha*E", doc="edge stiffness k_e = kScale*V_e/L0_e^2")
-    w.decl("cScale", binding="2*zetaEdge*sqrt(alpha*E*rho*massScale)",
+    b.law.derived()
+    w.decl("cScale", binding="2*zetaEdge*sqrt(E*rho*massScale)",
            doc="edge damping c_e = cScale*sqrt(V_e/L0_e^2*(V_i + V_j)/4)")
     _output(w, "mass", binding=f"rho*{lit(float(b.vol.sum()))}")
 
@@ -338,9 +552,6 @@ def _emit_node_states(b: _Body) -> None:
         for ax in AXES:
             b.w.state(f"u{ax}{i}", "m")
             b.w.state(f"v{ax}{i}", "m/s")
-    for e in range(len(b.net.edges)):
-        b.w.decl(f"L{e}", unit="m")
-        b.w.decl(f"t{e}", unit="N/m")
 
 
 def _emit_contact(b: _Body, f: int, facets: tuple[int, ...]) -> None:
@@ -488,27 +699,9 @@ def _emit_table(b: _Body) -> None:
         w.eq(f"fTable{ax}", " + ".join(tab_terms[k]) if tab_terms[k] else "0")
 
 
-def _emit_springs(b: _Body) -> None:
-    """Edge tensions: the nonlinear spring law plus a Kelvin-Voigt damper on the edge's stretch rate."""
-    w, p, v, net, vol = b.w, b.p, b.v, b.net, b.vol
-    L0 = net.rest_lengths
-    kunit = net.edge_volume / L0**2
-    b.node_terms = {(i, a): [] for i in range(len(b.X)) for a in range(3)}
-    for e, (i, j) in enumerate(net.edges):
-        dx = [f"({p(j, a)} - {p(i, a)})" for a in range(3)]
-        dv = [f"({v(j, a)} - {v(i, a)})" for a in range(3)]
-        w.eq(f"L{e}", "sqrt(" + " + ".join(f"{d}^2" for d in dx) + ")")
-        rate = " + ".join(f"{dx[a]}*{dv[a]}" for a in range(3))
-        cfac = math.sqrt(kunit[e] * (vol[i] + vol[j]) / 4)
-        w.eq(f"t{e}", f"(kScale*Functions.edgeSpringForce(L{e}, {lit(L0[e])}, {lit(kunit[e])}, beta) + "
-                      f"cScale*{lit(cfac)}*({rate})/L{e})/L{e}")
-        for a in range(3):
-            b.node_terms[(i, a)].append(f"t{e}*{dx[a]}")
-            b.node_terms[(j, a)].append(f"-t{e}*{dx[a]}")
-
-
 def _emit_node_dynamics(b: _Body) -> None:
-    """Newton's law per node: springs + external forces, scaled inertia, gravity on the true mass."""
+    """Newton's law per node: the body law's and the external forces, scaled inertia, gravity on the
+    true mass."""
     w, vol = b.w, b.vol
     b.ext_nodes = sorted({i for (i, _a) in b.ext})
     for i in b.ext_nodes:
@@ -519,12 +712,16 @@ def _emit_node_dynamics(b: _Body) -> None:
             w.eq(f"fe{ax}{i}", sum_of(b.ext[(i, a)]) if b.ext.get((i, a)) else "0")
     for i in range(len(b.X)):
         for a, ax in enumerate(AXES):
-            terms = list(b.node_terms[(i, a)])
-            if i in b.ext_nodes:
-                terms.append(f"fe{ax}{i}")
+            w.decl(f"fs{ax}{i}", unit="N", doc=f"force of the body law on node {i}")
+    for i in range(len(b.X)):
+        for a, ax in enumerate(AXES):
+            w.eq(f"fs{ax}{i}", sum_of(b.node_terms[(i, a)]))
+    for i in range(len(b.X)):
+        for a, ax in enumerate(AXES):
+            ext = f" + fe{ax}{i}" if i in b.ext_nodes else ""
             grav = " - g/massScale" if ax == "z" else ""
             w.der(f"u{ax}{i}", f"v{ax}{i}")
-            w.der(f"v{ax}{i}", f"({sum_of(terms)})/(massScale*rho*{lit(vol[i])}){grav}")
+            w.der(f"v{ax}{i}", f"(fs{ax}{i}{ext})/(massScale*rho*{lit(vol[i])}){grav}")
 
 
 def _emit_object_outputs(b: _Body) -> None:

@@ -116,3 +116,112 @@ class ModelWriter:
             "",
         ]
         return "\n".join(lines)
+
+
+class Expr:
+    """A Modelica expression built with Python arithmetic, so that one implementation of a law (its
+    ``derivatives(I1, I2, J)`` in :mod:`orchestrator.model.material`) writes the generated code too.
+
+    Operands are Expr, ints or floats (literals); ``**`` with an integer exponent up to 4 is written
+    as products (rumoca 0.9.20 writes every ``^`` as a libm pow call). ``text`` is fully
+    parenthesised where precedence needs it; ``names`` are the model variables it reads.
+    """
+
+    __array_ufunc__ = None
+    __slots__ = ("text", "prec", "names")
+
+    # precedence: 0 sum, 1 product, 2 power/unary, 3 atom
+    def __init__(self, text: str, prec: int = 3, names: frozenset = frozenset()):
+        self.text, self.prec, self.names = text, prec, names
+
+    @staticmethod
+    def var(name: str) -> "Expr":
+        return Expr(name, 3, frozenset((name,)))
+
+    @staticmethod
+    def of(x) -> "Expr":
+        if isinstance(x, Expr):
+            return x
+        if isinstance(x, bool) or not isinstance(x, (int, float)):
+            raise TypeError(f"not a literal: {x!r}")
+        text = lit(x)
+        return Expr(f"({text})" if text.startswith("-") else text, 3)
+
+    def _wrap(self, prec: int) -> str:
+        return self.text if self.prec >= prec else f"({self.text})"
+
+    def _bin(self, other, op: str, prec: int, right_prec: int | None = None) -> "Expr":
+        o = Expr.of(other)
+        rp = prec if right_prec is None else right_prec
+        return Expr(f"{self._wrap(prec)} {op} {o._wrap(rp)}", prec, self.names | o.names)
+
+    def __add__(self, o):
+        if isinstance(o, (int, float)) and o == 0:
+            return self
+        return self._bin(o, "+", 0)
+
+    def __radd__(self, o):
+        return Expr.of(o).__add__(self) if not (isinstance(o, (int, float)) and o == 0) else self
+
+    def __sub__(self, o):
+        if isinstance(o, (int, float)) and o == 0:
+            return self
+        return self._bin(o, "-", 0, 1)
+
+    def __rsub__(self, o):
+        return Expr.of(o)._bin(self, "-", 0, 1)
+
+    def __mul__(self, o):
+        if isinstance(o, (int, float)):
+            if o == 1:
+                return self
+            if o == 0:
+                return Expr.of(0.0)
+        return self._bin(o, "*", 1, 2)
+
+    def __rmul__(self, o):
+        if isinstance(o, (int, float)):
+            if o == 1:
+                return self
+            if o == 0:
+                return Expr.of(0.0)
+        return Expr.of(o)._bin(self, "*", 1, 2)
+
+    def __truediv__(self, o):
+        if isinstance(o, (int, float)) and o == 1:
+            return self
+        return self._bin(o, "/", 1, 2)
+
+    def __rtruediv__(self, o):
+        return Expr.of(o)._bin(self, "/", 1, 2)
+
+    def __neg__(self):
+        return Expr(f"-{self._wrap(2)}", 0, self.names)
+
+    def __pow__(self, p):
+        if isinstance(p, int) or (isinstance(p, float) and p.is_integer() and abs(p) <= 4):
+            n = int(p)
+            if n == 0:
+                return Expr.of(1.0)
+            base = self if n > 0 else 1.0 / self
+            base = base if isinstance(base, Expr) else Expr.of(base)
+            out = base
+            for _ in range(abs(n) - 1):
+                out = out * base
+            return out
+        return self._bin(p, "^", 2, 3)
+
+    def __rpow__(self, b):
+        return Expr.of(b)._bin(self, "^", 2, 3)
+
+    def log(self) -> "Expr":
+        return Expr(f"log({self.text})", 3, self.names)
+
+    def sqrt(self) -> "Expr":
+        return Expr(f"sqrt({self.text})", 3, self.names)
+
+    def __bool__(self):
+        raise TypeError("a generated expression has no truth value: the law must not branch on it")
+
+    def __repr__(self) -> str:
+        return f"Expr({self.text!r})"

@@ -249,7 +249,7 @@ def _hand_paths(run: RunOptions, grasp) -> tuple[np.ndarray, float]:
 def run_closing(run: RunOptions | Scenario, obj: ObjectModel, syn, grasp, *, progress: Progress | None = None) -> ClosingStage:
     """Body FMU (committed, cached or built: ~90 s) and the closing co-simulation with the lift check."""
     from ..grasp.liftable import GraspContacts
-    from ..sim.body import CalibrationError, body_fmu
+    from ..sim.body import BodyMeshError, body_fmu
     from ..sim.closing import close_grasp
 
     run = _options(run)
@@ -258,7 +258,7 @@ def run_closing(run: RunOptions | Scenario, obj: ObjectModel, syn, grasp, *, pro
     t0 = time.perf_counter()
     try:
         fmu = body_fmu(obj.mesh, contacts, R=run.fingertip_radius, options=run.closing)
-    except CalibrationError as exc:  # refused before a build
+    except BodyMeshError as exc:  # refused before a build
         raise run.error(str(exc), "object.mesh" if run.object.mesh_file else "object") from None
     build_s = time.perf_counter() - t0
     if progress:

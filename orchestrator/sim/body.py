@@ -2,7 +2,7 @@
 one small adapter.
 
 :func:`body_fmu` places the mesh on the table, picks the contact-candidate facets near each
-fingertip's closing path, calibrates the mass-spring network, writes the Modelica model
+fingertip's closing path, checks the tetrahedra, writes the Modelica model of the body law
 (:func:`orchestrator.model.modelgen.grasp_body_model`) and builds it, or reuses a committed FMU in
 ``fmus/`` or a cached build with the same Modelica text. :class:`GraspBody` is a running instance
 with the interface of :mod:`orchestrator.model.interface`: set the fingertip centres and the
@@ -20,13 +20,15 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import SoftGraspError
-from ..fmu.build import build_fmu, build_info, valid_fmu_file
+from ..fmu.build import DEFAULT_OPT, build_fmu, build_info, valid_fmu_file
 from ..fmu.cosim import CoSimulation, FMUModel
 from ..fmu.library import functions_text
 from ..grasp.liftable import GraspContacts, paper_grasp
 from ..model import modelgen
 from ..model.interface import AXES, FINGERS, GRASP_BODY_OUTPUTS, TABLE_HEIGHT, fingertip_command, fingertip_start
-from ..model.network import Network, calibrate_alpha
+from ..model.material import Law, NeoHookean
+from ..model.network import Network
+from ..model.tet_network import TetNetwork
 from ..paths import FMU_DIR
 from ..paths import cache_dir as default_cache
 from .options import ClosingOptions
@@ -39,8 +41,8 @@ CANDIDATE_MARGIN = 0.006
 TABLE_BAND = 0.004
 
 
-class CalibrationError(SoftGraspError):
-    """The mesh's mass-spring network could not be calibrated (no body model is generated)."""
+class BodyMeshError(SoftGraspError):
+    """The mesh cannot carry the body law (tetrahedra of non-positive volume): no model is generated."""
 
 
 # ----------------------------------------------------------------------------- geometry
@@ -119,11 +121,12 @@ class BodyFMU:
     compile_s: float
 
 
-def body_spec(mesh, contacts: GraspContacts, *, R: float, gap: float, max_depth: float,
+def body_spec(mesh, contacts: GraspContacts, *, R: float, gap: float, max_depth: float, law: Law = NeoHookean(),
               margin: float = CANDIDATE_MARGIN, table_band: float = TABLE_BAND,
               name: str = "GraspBody") -> tuple[modelgen.GraspBodySpec, float]:
     """What the body model of ``mesh`` for ``contacts`` is generated from, and the object frame's
-    shift onto the table (m). CalibrationError when the network cannot be calibrated."""
+    shift onto the table (m). ``law`` gives the body law's structure (its parameter values are
+    the FMU's defaults). BodyMeshError when a tetrahedron has no positive volume."""
     nodes, shift = on_table(np.asarray(mesh.nodes))
     faces = np.asarray(mesh.surface_faces)
     moved = GraspContacts(contacts.points + np.array([0, 0, shift]), contacts.normals)
@@ -132,26 +135,27 @@ def body_spec(mesh, contacts: GraspContacts, *, R: float, gap: float, max_depth:
     table = tuple(int(i) for i in np.flatnonzero(nodes[:, 2] < table_band))
     starts = tuple(tuple(float(x) for x in moved.points[f] + (R + gap) * moved.normals[f]) for f in range(3))
     tets = np.asarray(mesh.tets)
+    try:
+        TetNetwork.from_arrays(nodes, tets)
+    except ValueError as exc:  # a broken mesh: well posed for any mesh of positive tetrahedra
+        raise BodyMeshError(f"the mesh cannot carry the body law: {exc}") from None
     network = Network.from_tets(nodes, tets)
-    alpha = calibrate_alpha(network)
-    if not (math.isfinite(alpha) and alpha > 0):
-        # well posed for any closed mesh of positive tetrahedra: a broken mesh
-        raise CalibrationError(f"the mass-spring calibration of this mesh failed (alpha = {alpha:.3g}): check the "
-                               "mesh (orchestrator.model.network.calibrate_alpha)")
-    spec = modelgen.GraspBodySpec(name, network, tets, faces, cands, table, alpha, finger_starts=starts)
+    spec = modelgen.GraspBodySpec(name, network, tets, faces, cands, table, law, finger_starts=starts)
     return spec, shift
 
 
 def body_fmu(mesh, contacts: GraspContacts, *, R: float = 0.01, options: ClosingOptions = ClosingOptions(),
-             out: Path | None = None, cache_dir: Path | None = None, opt: str = "-O1") -> BodyFMU:
+             law: Law = NeoHookean(), out: Path | None = None, cache_dir: Path | None = None,
+             opt: str = DEFAULT_OPT) -> BodyFMU:
     """Generate and build (or reuse) the grasp-body FMU for ``mesh`` and ``contacts``.
 
     Reused as they are: a committed FMU in ``fmus/`` built from the same Modelica text, or a valid
     cached build (``cache_dir``, default ``<cache>/fmus``). Cache key: the generated Modelica text
     (which contains the mesh, the contact candidates and the generator version), the compiler
-    versions and flags. Material and numerics are FMU parameters, so changing them needs no rebuild.
+    versions and flags. The body law's structure (its type and exponents) is part of the text; its
+    parameter values (E, nu, ...) and the numerics are FMU parameters, so changing them needs no rebuild.
     """
-    spec, shift = body_spec(mesh, contacts, R=R, gap=options.approach_gap, max_depth=options.max_depth)
+    spec, shift = body_spec(mesh, contacts, R=R, gap=options.approach_gap, max_depth=options.max_depth, law=law)
     modelica = body_modelica(spec)
     digest = hashlib.sha256(modelica.encode()).hexdigest()
     vol = spec.network.node_volume
