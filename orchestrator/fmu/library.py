@@ -14,6 +14,7 @@ import zipfile
 from pathlib import Path
 
 from ..model import modelgen
+from ..model.material import Hyperfoam, Yeoh
 from ..files import scratch
 from ..paths import FMU_DIR, LIBRARY_DIR
 from .build import DEFAULT_OPT, BuildReport, build_fmu
@@ -64,11 +65,20 @@ def class_lines(name: str, library_dir: Path = LIBRARY_DIR) -> int:
     return (library_dir / f"{name}.mo").read_text().count("\n")
 
 
+#: the library's compression tests: (shape, width m, height m, law) -- a 40 mm Yeoh cube (rubbers and
+#: silicones: c2, c3 are FMU parameters) and a 40 x 30 mm hyperfoam cylinder (foams: exponents 8 and
+#: -2 in the model, frac2 an FMU parameter, 0 = one term), frictionless platens, gmsh meshes of
+#: about 60 nodes (frictionless platens compress any mesh homogeneously: the mesh does not matter)
+LIBRARY_SPECIMENS = {"CompressionTestCube": ("cube", 0.04, 0.04, Yeoh()),
+                     "CompressionTestCylinder": ("cylinder", 0.04, 0.03, Hyperfoam(alpha=8, alpha2=-2))}
+SPECIMEN_NODES = 60
+
+
 def generated_members() -> dict[str, str]:
     """File name -> Modelica text of every generated library member."""
     out = {}
-    for shape in ("cube", "cylinder"):
-        spec = modelgen.compression_specimen(shape)
+    for name, (shape, width, height, law) in LIBRARY_SPECIMENS.items():
+        spec = modelgen.compression_specimen(shape, width, height, law=law, target_nodes=SPECIMEN_NODES, name=name)
         out[f"{spec.model_name}.mo"] = modelgen.compression_test_model(spec)
     return out
 

@@ -99,11 +99,20 @@ def law_parameters(law) -> tuple[Variable, ...]:
                  for p in law.parameter_table() if not p.even_integer)
 
 
-#: The parameters of the compression-test specimens besides the law's, in declaration order.
+def law_values(law) -> dict[str, float]:
+    """The FMU parameter values of a law (its run-time parameters; the exponents are in the model)."""
+    return {v.name: float(getattr(law, v.name)) for v in law_parameters(law)}
+
+
+#: The parameters of the compression-test specimens besides the law's, in declaration order. The
+#: test is quasi-static: the node inertia is numerical, set by a wave speed so that the time scale
+#: does not depend on E (node density E / cWave^2), and a mass-proportional damping of ratio
+#: ``zeta`` on the first axial mode (omega1 = pi cWave / (2 h)).
 COMPRESSION_PARAMETERS: tuple[Variable, ...] = (
-    _p("rho", "kg/m3", FOAM_DENSITY, "Density of the specimen (numerical: the test is quasi-static)", min=0),
-    _p("d", "1/s", 2.5e4, "Mass-proportional damping (about critical for the first mode of a 40 mm specimen)", min=0),
-    _p("fCrit", "Hz", 100.0, "Cut-off of the filter smoothing the platen motion", min=0),
+    _p("cWave", "m/s", 4.0, "Numerical wave speed (node density E/cWave^2): the default lets an explicit "
+       "integrator take 1 ms steps to 60 % strain; the first axial mode has omega1 = pi*cWave/(2*h)", min=0),
+    _p("zeta", "1", 1.0, "Damping ratio of the first axial mode (mass-proportional damping)", min=0),
+    _p("fCrit", "Hz", 20.0, "Cut-off of the filter smoothing the platen motion", min=0),
 )
 COMPRESSION_PARAMETER = {v.name: v for v in COMPRESSION_PARAMETERS}
 

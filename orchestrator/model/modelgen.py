@@ -28,7 +28,7 @@ from dataclasses import dataclass, fields
 
 import numpy as np
 
-from .interface import (AXES, COMPRESSION_PARAMETER, GRASP_BODY_OUTPUTS, GRASP_BODY_PARAMETERS, TABLE_HEIGHT,
+from .interface import (AXES, COMPRESSION_PARAMETERS, GRASP_BODY_OUTPUTS, GRASP_BODY_PARAMETERS, TABLE_HEIGHT,
                         fingertip_command, fingertip_start, law_parameters, out)
 from .material import Hyperfoam, Law
 from .modelica import Expr, ModelWriter, lit, num, sum_of
@@ -271,7 +271,8 @@ def compression_test_model(spec: Specimen) -> str:
     other node is a point mass under the body law (the grasp bodies' law, same code) with
     mass-proportional damping. Outputs: platen force (positive in compression), displacement,
     nominal strain and stress, and the lateral strain (least-squares radial expansion of the nodes
-    at mid-height).
+    at mid-height). The stress is the mesh's (force over its mean cross-section, volume/height) and
+    the force that stress on the true cross-section: a meshed cylinder is a polygon inside the circle.
     """
     X = spec.nodes
     net = TetNetwork.from_arrays(X, spec.tets)
@@ -285,14 +286,14 @@ def compression_test_model(spec: Specimen) -> str:
                     GENERATOR_VERSION)
     for v in law_parameters(spec.law):
         w.param(v)
-    for name in ("rho", "d", "fCrit"):
-        w.param(COMPRESSION_PARAMETER[name])
+    for v in COMPRESSION_PARAMETERS:
+        w.param(v)
     w.decl("dRef", prefix="input", unit="m", start="0", doc="Prescribed platen displacement, positive compresses")
     w.decl("platen", unit="m", start="0", fixed=True, doc="Platen displacement (state)")
     w.decl("platenRate", unit="m/s", start="0", fixed=True, doc="Platen velocity (state)")
     for name, unit, doc in (("displacement", "m", "Platen displacement"), ("velocity", "m/s", "Platen velocity"),
-                            ("force", "N", "Platen force, positive in compression"),
-                            ("strain", "1", "Nominal strain displacement/h"), ("stress", "Pa", "Nominal stress force/area"),
+                            ("force", "N", "Platen force on the specimen's true cross-section, positive in compression"),
+                            ("strain", "1", "Nominal strain displacement/h"), ("stress", "Pa", "Nominal stress: platen force over the mesh's cross-section"),
                             ("lateralStrain", "1", "Best-fit uniform lateral strain of the specimen at mid-height")):
         w.decl(name, prefix="output", unit=unit, doc=doc)
     face = bottom | top
@@ -329,7 +330,13 @@ def compression_test_model(spec: Specimen) -> str:
 
     law = _Law(w, spec.law, net, edges, diff, lambda i, j, a: "0")
     law.derived()
+    mesh_area = float(net.volume.sum()) / spec.height
     w.decl("area", unit="m2", binding=lit(spec.area), doc="Cross-section of the specimen")
+    w.decl("meshArea", unit="m2", binding=lit(mesh_area),
+           doc="Mean cross-section of the mesh (volume/height: a meshed circle is a polygon inside it)")
+    w.decl("rhoNum", unit="kg/m3", binding="E/cWave^2", doc="Numerical density of the nodes")
+    w.decl("d", unit="1/s", binding=f"2*zeta*{PI}*cWave/{lit(2 * spec.height)}",
+           doc="Mass-proportional damping: ratio zeta on the first axial mode")
     w.decl("fTop", unit="N", doc="Sum of the elastic forces on the top nodes along z")
     w.der("platen", "platenRate")
     w.der("platenRate", f"(2*{PI}*fCrit)^2*(dRef - platen) - 2*(2*{PI}*fCrit)*platenRate")
@@ -346,12 +353,14 @@ def compression_test_model(spec: Specimen) -> str:
     for i, a in dofs:
         ax = AXES[a]
         w.der(f"u{ax}{i}", f"v{ax}{i}")
-        w.der(f"v{ax}{i}", f"fs{ax}{i}/(rho*{lit(vol.node_volume[i])}) - d*v{ax}{i}")
+        w.der(f"v{ax}{i}", f"fs{ax}{i}*{lit(1.0 / vol.node_volume[i])}/rhoNum - d*v{ax}{i}")
     # the platen reaction: the body pushes the top nodes up (+z) in compression
     w.eq("fTop", sum_of([t for i in sorted(top) for t in node_terms[(i, 2)]]))
-    w.eq("force", "fTop")
+    # the mesh's nominal stress, and the force of the real specimen under it (the same stress on the
+    # true cross-section: exact for the homogeneous state of frictionless platens)
+    w.eq("stress", "fTop/meshArea")
+    w.eq("force", "stress*area")
     w.eq("strain", f"displacement/{lit(spec.height)}")
-    w.eq("stress", "force/area")
     mid = [i for i in range(N) if i not in face and np.hypot(X[i, 0] - X[:, 0].mean(), X[i, 1] - X[:, 1].mean()) > 1e-12]
     cx, cy = float(X[:, 0].mean()), float(X[:, 1].mean())
     terms = [f"{num(X[i, 0] - cx)}*ux{i} + {num(X[i, 1] - cy)}*uy{i}" for i in mid if free[(i, 0)]]

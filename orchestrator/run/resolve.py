@@ -16,7 +16,8 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from ..errors import InputError
-from ..model.interface import GRASP_BODY_PARAMETER
+from ..model.interface import GRASP_BODY_PARAMETER, law_parameters, law_values
+from ..model.material import Law, make_law
 from ..sim.options import CarryPath, ClosingOptions, DesignSpec, DriveModel, ExecutionOptions, SensorModel
 from .inputs import inputs_hash
 from .scenario import Scenario, material_values
@@ -90,6 +91,7 @@ class RunOptions:
     fingertip_radius: float          # m
     coupled: bool                    # the pregrasp's finger model: 1:3 coupling (True) or independent joints
     q_start: tuple | None            # rad, initial arm joints (None: the ready pose)
+    law: Law                         # the body law (structure and values; its values are in body_parameters)
     body_parameters: dict            # grasp-body FMU parameters (FMU names, SI)
     inputs_sha256: str               # the resolved inputs' hash (orchestrator.run.inputs)
     closing: ClosingOptions
@@ -105,14 +107,24 @@ class RunOptions:
         return InputError(message, source=self.source, field=field)
 
 
+def law_of(scn: Scenario, material: dict | None = None) -> Law:
+    """The scenario's body law (its structure and parameter values, after the material file)."""
+    m = dict(material if material is not None else material_values(scn))
+    return make_law(m.pop("law"), **m)
+
+
 def body_parameters(scn: Scenario, material: dict | None = None) -> dict:
-    """Grasp-body FMU parameters (SI) of the scenario: scenario field -> FMU parameter, once."""
-    m = material if material is not None else material_values(scn)
-    values = {"E": m["E"], "nu": m["nu"], "beta": m["beta"], "rho": scn.object.density, "mu": scn.material.mu,
-              "R": scn.fingertip.radius * MM, "E1": scn.fingertip.E, "nu1": scn.fingertip.nu,
-              "kt": scn.material.k_t, "ct": scn.material.c_t, "gamma": scn.material.gamma,
-              "massScale": scn.simulation.mass_scale}
-    assert set(values) <= set(GRASP_BODY_PARAMETER), "a scenario field maps to no FMU parameter"
+    """Grasp-body FMU parameters (SI) of the scenario: scenario field -> FMU parameter, once. The
+    law's run-time parameters (E, nu and its continuous shape parameters) are FMU parameters; its
+    exponents are in the generated model (:func:`law_of`)."""
+    law = law_of(scn, material)
+    values = law_values(law)
+    values.update({"rho": scn.object.density, "mu": scn.material.mu,
+                   "R": scn.fingertip.radius * MM, "E1": scn.fingertip.E, "nu1": scn.fingertip.nu,
+                   "kt": scn.material.k_t, "ct": scn.material.c_t, "gamma": scn.material.gamma,
+                   "massScale": scn.simulation.mass_scale})
+    assert set(values) - {v.name for v in law_parameters(law)} <= set(GRASP_BODY_PARAMETER), \
+        "a scenario field maps to no FMU parameter"
     return values
 
 
@@ -177,7 +189,7 @@ def resolve(scn: Scenario) -> RunOptions:
     q_start = None if scn.arm.q_start_deg is None else tuple(math.radians(v) for v in scn.arm.q_start_deg)
     return RunOptions(scenario=scn, name=scn.name, source=scn.source, object=obj, synthesis=syn,
                       fingertip_radius=scn.fingertip.radius * MM, coupled=scn.hand.coupled, q_start=q_start,
-                      body_parameters=body_parameters(scn), inputs_sha256=inputs_hash(scn),
+                      law=law_of(scn), body_parameters=body_parameters(scn), inputs_sha256=inputs_hash(scn),
                       closing=closing_options(scn), paths=scn.simulation.paths,
                       execution=execution_plan(scn), formats=tuple(scn.outputs.formats), plots=scn.outputs.plots,
                       stop_after=scn.stop_after, out_dir=scn.outputs.dir)

@@ -27,6 +27,7 @@ from pydantic import BaseModel, BeforeValidator, ConfigDict, Field, ValidationEr
 from ..errors import InputError
 from ..grasp.defaults import ABOVE_TABLE_MM, MAX_NORMAL_DEVIATION_DEG, MAX_NORMAL_TILT_DEG, MIN_HOLDING
 from ..model.interface import FOAM_DENSITY, FRICTION, PAPER_FOAM, STEEL_TIP, TIP_RADIUS, default
+from ..model.material import DEFAULT_LAW, LAWS, Law, law_from_document, make_law, shape_parameters
 from ..sim.options import CarryPath, ClosingOptions, DesignSpec, DriveModel, ExecutionOptions, SensorModel
 from ..yaml_files import load_yaml
 
@@ -200,19 +201,74 @@ class ObjectSpec(_Strict):
 
 # -------------------------------------------------------------------------------------- material
 
+_LAW_BASE = {p.name: p for p in Law.parameter_table()}
+_LAW_SHAPE = shape_parameters()
+
+
+def _law_field(name: str, default, note: str = ""):
+    """A material-law field: unit, range and meaning from the law's own parameter table."""
+    p = _LAW_BASE.get(name) or _LAW_SHAPE[name]
+    laws = [law for law, cls in LAWS.items() if name in {q.name for q in cls.parameter_table()}]
+    where = "" if name in _LAW_BASE else f" ({', '.join(laws)} only; default {p.default:g})"
+    return Q(p.unit, default, p.doc + where + note, ge=p.low, le=p.high)
+
+
 class Material(_Strict):
-    """The object's material and the finger-object contact (eqs. 4-10). Values from ``file`` (a
-    material.yaml written by ``softgrasp identify``: E_Pa, nu, beta) are used unless the scenario
-    sets the field itself."""
+    """The object's material (the body law of every tetrahedron, orchestrator/model/material.py) and
+    the finger-object contact (eqs. 4-10). Values from ``file`` (a material.yaml written by
+    ``softgrasp identify``: law, E_Pa, nu and the law's shape parameters) are used unless the
+    scenario sets the field itself."""
 
     file: Optional[str] = Field(None, description="material.yaml from `softgrasp identify`, relative to the scenario file")
-    E: Pa = Q("Pa", PAPER_FOAM.E, "Young's modulus of the object (the paper's foam: 4.928 MPa)", gt=0, le=1e12)
-    nu: float = Q("1", PAPER_FOAM.nu, "Poisson's ratio of the object (the paper's foam: 0.39)", gt=-1.0, lt=0.5)
-    beta: float = Q("1", default("beta"), "cubic hardening of the mass-spring edges", ge=0, le=1e3)
+    law: Literal[tuple(LAWS)] = Field(DEFAULT_LAW, description="body law: neo_hookean (E, nu), yeoh (+ c2, c3: rubbers "
+                                      "and silicones), hyperfoam (+ alpha, alpha2, frac2: foams); see the README")
+    E: Pa = _law_field("E", PAPER_FOAM.E, " (the paper's foam: 4.928 MPa)")
+    nu: float = _law_field("nu", PAPER_FOAM.nu, " (the paper's foam: 0.39)")
+    alpha: Optional[float] = _law_field("alpha", None)
+    alpha2: Optional[float] = _law_field("alpha2", None)
+    frac2: Optional[float] = _law_field("frac2", None)
+    c2: Optional[float] = _law_field("c2", None)
+    c3: Optional[float] = _law_field("c3", None)
     gamma: NsM2 = Q("N.s/m2", _CO.gamma, "contact damping constant of eq. 8 (the paper gives none; numerical)", ge=0, le=1e7)
     mu: float = Q("1", FRICTION, "fingertip-object friction coefficient", ge=0, le=5)
     k_t: NPerM = Q("N/m", default("kt"), "tangential stick stiffness (eq. 10)", gt=0, le=1e9)
     c_t: NsPerM = Q("N.s/m", _CO.c_t, "tangential stick damping (eq. 10)", ge=0, le=1e7)
+
+    @model_validator(mode="after")
+    def _law_parameters(self):
+        if self.file is not None:  # checked with the file's values (material_values)
+            return self
+        _check_law(self.law, law_values(self), "material")
+        return self
+
+
+def law_values(m: Material) -> dict:
+    """The law's parameters set in the section (E and nu always; shape parameters when given)."""
+    out = {"E": m.E, "nu": m.nu}
+    for name in _LAW_SHAPE:
+        if getattr(m, name) is not None:
+            out[name] = getattr(m, name)
+    return out
+
+
+def _check_law(name: str, values: dict, where: str, source: str | None = None):
+    """The law ``name`` with ``values``; ValueError naming the field (``where.key``) otherwise."""
+    known = {p.name for p in LAWS[name].parameter_table()}
+    for key in values:
+        if key not in known:
+            raise ValueError(f"{where}.{key}: not a parameter of the {name} law (it has {', '.join(sorted(known))})"
+                             + (f"; from {source}" if source else ""))
+    try:
+        return make_law(name, **values)
+    except ValueError as exc:
+        text = str(exc)
+        hit = re.match(rf"{name}\.(\w+) (.*)", text)
+        if hit:  # the law names its parameter: "hyperfoam.alpha must be ..."
+            key, rest = hit.groups()
+            text = f"{where}.{key}: {rest if rest.startswith('must') else key + ' ' + rest}"
+        else:
+            text = f"{where}: {text}"
+        raise ValueError(text + (f" (from {source})" if source else "")) from None
 
 
 class Fingertip(_Strict):
@@ -542,6 +598,9 @@ def _message(err: dict) -> tuple[str, str]:
     msg = err["msg"]
     if msg.startswith("Value error, "):
         msg = msg[len("Value error, "):]
+        head, sep, rest = msg.partition(": ")
+        if sep and re.fullmatch(r"[A-Za-z_][\w.]*", head) and (not field or head.startswith(field + ".")):
+            field, msg = head, rest  # a model validator naming the field below its section
     inp = err.get("input")
     if typ != "missing" and isinstance(inp, (int, float, str, bool)) and "got" not in msg:
         msg += f", got {inp!r}"
@@ -582,8 +641,9 @@ def _check_files(scn: Scenario) -> None:
 
 
 def material_values(scn: Scenario) -> dict:
-    """E (Pa), nu, beta after merging the material file (the scenario's own fields win). The file
-    is read once, when the scenario is validated."""
+    """The body law after merging the material file (the scenario's own fields win): ``law`` (its
+    name) and its parameters (SI: E in Pa, nu, shape parameters), every one of the law's. The file is
+    read once, when the scenario is validated."""
     if scn._material is None:
         scn._material = _merge_material_file(scn)
     return dict(scn._material)
@@ -591,27 +651,38 @@ def material_values(scn: Scenario) -> dict:
 
 def _merge_material_file(scn: Scenario) -> dict:
     m = scn.material
-    out = {"E": m.E, "nu": m.nu, "beta": m.beta}
-    if m.file is None:
-        return out
-    p = scn.resolve(m.file)
-    try:
-        doc = load_yaml(p, what="material file", error=ScenarioError)
-    except ScenarioError as exc:
-        raise ScenarioError(f"{exc} (the file of material.file)", source=scn.source, field="material.file") from None
-    if not isinstance(doc, dict) or "E_Pa" not in doc:
-        raise ScenarioError(f"material file {p} has no E_Pa (write it with softgrasp identify)", source=scn.source,
-                            field="material.file")
-    from_file = {"E": doc.get("E_Pa"), "nu": doc.get("nu"), "beta": doc.get("beta")}
-    for k, v in from_file.items():
-        if v is None or k in m.model_fields_set:
-            continue
+    name, values = m.law, law_values(m)
+    source = None
+    if m.file is not None:
+        p = scn.resolve(m.file)
+        source = str(p)
         try:
-            Material.model_validate({k: v})
-        except ValidationError as exc:
-            raise ScenarioError(f"{exc.errors()[0]['msg']} (from {p})", source=scn.source, field=f"material.{k}") from None
-        out[k] = float(v)
-    return out
+            doc = load_yaml(p, what="material file", error=ScenarioError)
+        except ScenarioError as exc:
+            raise ScenarioError(f"{exc} (the file of material.file)", source=scn.source, field="material.file") from None
+        if not isinstance(doc, dict):
+            raise ScenarioError(f"material file {p} is not a mapping (write it with softgrasp identify)",
+                                source=scn.source, field="material.file")
+        try:
+            file_law = law_from_document(doc)
+        except ValueError as exc:
+            raise ScenarioError(f"material file {p}: {exc}", source=scn.source, field="material.file") from None
+        set_here = m.model_fields_set
+        if "law" not in set_here:
+            name = file_law.name
+        shape_here = {k: v for k, v in values.items() if k in set_here}
+        values = {k: v for k, v in file_law.parameters().items()
+                  if k not in set_here and (k in _LAW_BASE or name == file_law.name)}
+        values.update(shape_here)
+        for k in ("E", "nu"):
+            if k in set_here:
+                values[k] = getattr(m, k)
+    try:
+        law = _check_law(name, values, "material", source)
+    except ValueError as exc:
+        field, _, text = str(exc).partition(": ")
+        raise ScenarioError(text, source=scn.source, field=field) from None
+    return {"law": law.name, **{k: float(v) for k, v in law.parameters().items()}}
 
 
 def _read_yaml(path: Path) -> Any:
