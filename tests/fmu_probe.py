@@ -3,6 +3,7 @@ compare a generated model with its numpy mirror at the same state."""
 
 from __future__ import annotations
 
+import ctypes
 from pathlib import Path
 
 import numpy as np
@@ -18,7 +19,7 @@ class Probe:
         self.md = read_model_description(str(path))
         self._dir = extract(str(path))
         self.vr = {v.name: v.valueReference for v in self.md.modelVariables}
-        self.states = [d.variable.derivative.name for d in self.md.modelStructure.continuousStateDerivatives]
+        self.states = [d.variable.derivative.name for d in self.md.derivatives]
         self.fmu = FMU3Model(guid=self.md.instantiationToken, unzipDirectory=self._dir,
                              modelIdentifier=self.md.modelExchange.modelIdentifier, instanceName="probe")
         self.fmu.instantiate()
@@ -30,8 +31,8 @@ class Probe:
         self.fmu.enterContinuousTimeMode()
 
     def at(self, state: dict[str, float], names: list[str]) -> np.ndarray:
-        x = np.array([float(state.get(n, 0.0)) for n in self.states])
-        self.fmu.setContinuousStates(x, len(x))
+        x = (ctypes.c_double * len(self.states))(*(float(state.get(n, 0.0)) for n in self.states))
+        self.fmu.setContinuousStates(x, len(self.states))
         return np.array(self.fmu.getFloat64([self.vr[n] for n in names]))
 
     def close(self) -> None:

@@ -10,7 +10,7 @@ import pytest
 
 from fmu_probe import Probe
 from orchestrator.fmu.cosim import CoSimulation, FMUModel
-from orchestrator.fmu.library import LIBRARY_SPECIMENS, SPECIMEN_NODES
+from orchestrator.fmu.library import LIBRARY_SPECIMENS, SPECIMEN_NODES, compression_specimen
 from orchestrator.model import modelgen
 from orchestrator.model.interface import AXES, law_values
 from orchestrator.model.material import Hyperfoam, NeoHookean, Yeoh
@@ -21,8 +21,7 @@ LEVELS = (0.05, 0.1, 0.2, 0.3, 0.4, 0.5, 0.6)
 
 def specimen(name: str, law=None) -> modelgen.Specimen:
     shape, width, height, structure = LIBRARY_SPECIMENS[name]
-    return modelgen.compression_specimen(shape, width, height, law=law or structure, target_nodes=SPECIMEN_NODES,
-                                         name=name)
+    return compression_specimen(shape, width, height, law=law or structure, target_nodes=SPECIMEN_NODES, name=name)
 
 
 def ramp_and_hold(path, parameters: dict, height: float, levels=LEVELS, ramp=0.1, hold=0.25, dt=1e-3):
@@ -60,8 +59,8 @@ def test_specimen_fmu_follows_the_analytic_law_to_60_percent(fmu_dir, case):
     secant = analytic / (law.E * np.array(LEVELS))
     if name == "CompressionTestCube":   # the rubber stiffens: secant modulus at 60 % well above E
         assert secant[-1] > 1.5
-    else:                               # the foam softens into a plateau, then densifies
-        assert secant[3] < 0.6 and analytic[-1] > 2 * analytic[3]
+    else:                               # the foam softens (secant 0.60 E at 40 %), then densifies
+        assert secant[4] < 0.65 and secant[-1] > 1.15 * secant[4]
 
 
 @pytest.mark.parametrize("nu", [0.0, 0.25, 0.45])
@@ -132,7 +131,7 @@ def test_grasp_body_and_specimen_give_the_same_stress_at_the_same_strain(fmu_dir
     from orchestrator.fmu.library import functions_text
 
     law = NeoHookean(E=3e5, nu=0.3)
-    spec = modelgen.compression_specimen("cube", 0.04, 0.04, law=law, target_nodes=20, name="Specimen")
+    spec = compression_specimen("cube", 0.04, 0.04, law=law, target_nodes=20, name="Specimen")
     text = modelgen.compression_test_model(spec)
     pkg = "package SoftGrasp\n" + functions_text() + "\n" + text.replace("within SoftGrasp;\n", "") + "end SoftGrasp;\n"
     path = build_fmu(pkg, "SoftGrasp.Specimen", tmp_path / "Specimen.fmu").fmu

@@ -8,7 +8,6 @@ import pytest
 from orchestrator.fmu import build as fmu_build
 from orchestrator.fmu import library
 from orchestrator.fmu.library import FMU_DIR, LIBRARY_MODELS, compare_fmus, stale_files, stale_fmus
-from orchestrator.model.network import Network, calibrate_alpha, lattice_box, uniaxial_modulus
 
 
 def test_generated_modelica_is_current():
@@ -50,17 +49,6 @@ def test_flattened_library_is_one_package():
         assert f"model {name}" in text
 
 
-def test_network_calibration_gives_the_modulus():
-    """The lattice calibrated in uniaxial stress imposed on its surface has Young's modulus E when
-    compressed between frictionless platens (a different boundary-value problem with the same
-    continuum solution; the lattice is homogeneous, so the two agree closely: measured 5e-6)."""
-    nodes, tets = lattice_box((3, 3, 3), (0.04, 0.04, 0.04))
-    net = Network.from_tets(nodes, tets)
-    alpha = calibrate_alpha(net, axes=(2,))
-    E, _nu = uniaxial_modulus(net, net.stiffness(4.928e6, alpha))
-    assert E == pytest.approx(4.928e6, rel=1e-3)
-
-
 def test_build_cache_is_reused(tmp_path):
     """A second build with the same Modelica text and toolchain copies the cached FMU: nothing is built."""
     text = library.flatten_library()
@@ -77,8 +65,8 @@ def test_build_cache_is_reused(tmp_path):
 @pytest.mark.slow
 def test_examples_simulate_the_documented_experiments(tmp_path):
     """The library's Examples compile with rumoca and do what their Documentation says: the press
-    reaches K*delta^1.5 (eqs. 4-7), the slide saturates at mu*fn; the cube compression's initial
-    slope is E."""
+    reaches K*delta^1.5 (eqs. 4-7), the slide saturates at mu*fn; the cube compression follows
+    the specimen law's analytic uniaxial curve to 60 % strain, with slope E and lateral strain nu at small strain."""
     import math
 
     from orchestrator.fmu.cosim import FMUModel, simulate_cs
@@ -96,7 +84,12 @@ def test_examples_simulate_the_documented_experiments(tmp_path):
     end = tr.iloc[-1]
     assert abs(end.ft) == pytest.approx(FRICTION * end.fn, rel=1e-3)
     cube = fmu_build.build_fmu(text, "SoftGrasp.Examples.CompressCube", tmp_path / "CompressCube.fmu").fmu
-    tr = simulate_cs(FMUModel.load(cube), {}, None, 0.2, 1e-3, outputs=["stress", "strain"])
+    tr = simulate_cs(FMUModel.load(cube), {}, None, 2.0, 1e-3, outputs=["stress", "strain", "lateralStrain"])
+    law = library.LIBRARY_SPECIMENS["CompressionTestCube"][3]
+    assert tr.strain.iloc[-1] == pytest.approx(0.6, rel=1e-6)
+    rows = tr[tr.strain > 0.01].iloc[::50]
+    P, lateral = law.uniaxial(1.0 - rows.strain.to_numpy())
+    np.testing.assert_allclose(rows.stress, -P, rtol=0.02)  # the slow ramp is quasi-static
     small = tr[(tr.strain > 0.002) & (tr.strain < 0.006)]
-    slope = np.polyfit(small.strain, small.stress, 1)[0]
-    assert slope == pytest.approx(PAPER_FOAM.E, rel=0.05)
+    assert np.polyfit(small.strain, small.stress, 1)[0] == pytest.approx(law.E, rel=0.05)
+    assert (small.lateralStrain / small.strain).mean() == pytest.approx(law.nu, rel=0.05)

@@ -409,10 +409,11 @@ def test_contact_dt_is_bounded_by_the_experiment(tmp_path, capsys):
 
 def test_huge_sweep_is_refused_before_expansion(tmp_path, capsys):
     values = ", ".join(str(v) for v in range(10))
-    sweep = "\n".join(f"  {f}: [{values}]" for f in ("material.E", "material.nu", "material.beta", "material.mu",
+    sweep = "\n".join(f"  {f}: [{values}]" for f in ("material.E", "material.nu", "material.c2", "material.mu",
                                                       "material.k_t", "material.c_t", "object.density",
                                                       "fingertip.radius"))
-    p = _scenario(tmp_path, "name: big\nobject: {shape: cube, dimensions: {edge: 80 mm}}\nsweep:\n" + sweep + "\n")
+    p = _scenario(tmp_path, "name: big\nobject: {shape: cube, dimensions: {edge: 80 mm}}\nmaterial: {law: yeoh}\nsweep:\n"
+                  + sweep + "\n")
     t0 = time.perf_counter()
     code, err, out = run_cli(["batch", p, "--out", tmp_path / "res", "--no-progress"], capsys)
     assert time.perf_counter() - t0 < 10

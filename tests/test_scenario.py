@@ -137,12 +137,18 @@ def test_an_impossible_controller_is_refused_before_any_stage(tmp_path, capsys, 
 
 
 def test_material_file_from_identify(tmp_path):
-    (tmp_path / "material.yaml").write_text("name: foam\nE_Pa: 3.5e6\nnu: 0.35\nbeta: 2.0\n")
+    """A material file (as softgrasp identify writes it) gives the law and its parameters; the
+    scenario's own fields win; an old mass-spring file (beta) is refused with what to do."""
+    (tmp_path / "material.yaml").write_text("name: silicone\nlaw: yeoh\nE_Pa: 3.5e6\nnu: 0.45\nc2: 0.4\nc3: 0.05\n")
     from orchestrator.run.scenario import material_values
 
-    scn = validate({"name": "m", "object": {"shape": "cube", "dimensions": {"edge": 80}},
-                    "material": {"file": "material.yaml", "nu": 0.3}}, source=str(tmp_path / "s.yaml"))
-    assert material_values(scn) == {"E": 3.5e6, "nu": 0.3, "beta": 2.0}  # the scenario's own nu wins
+    doc = {"name": "m", "object": {"shape": "cube", "dimensions": {"edge": 80}},
+           "material": {"file": "material.yaml", "nu": 0.3}}
+    scn = validate(doc, source=str(tmp_path / "s.yaml"))
+    assert material_values(scn) == {"law": "yeoh", "E": 3.5e6, "nu": 0.3, "c2": 0.4, "c3": 0.05}
+    (tmp_path / "material.yaml").write_text("name: foam\nE_Pa: 3.5e6\nnu: 0.35\nbeta: 2.0\n")
+    with pytest.raises(ScenarioError, match="material.file: material file .*beta is the cubic edge hardening"):
+        material_values(validate(doc, source=str(tmp_path / "s.yaml")))
 
 
 def test_reference_in_scenarios_readme_is_current():
@@ -170,7 +176,7 @@ def _run_error(tmp_path, capsys, text: str | None, *, name="bad.yaml", extra=())
     ("name: x\nobject: {shape: cube, dimensions: {edge: 80}\n", None, "invalid YAML at line"),
     (CUBE + "materail:\n  E: 4 MPa\n", "materail", "did you mean 'material'"),
     (CUBE + "material:\n  Young: 4 MPa\n", "material.Young", "unknown field"),
-    (CUBE + "material:\n  nu: 0.5\n", "material.nu", "less than 0.5"),
+    (CUBE + "material:\n  nu: 0.5\n", "material.nu", "less than or equal to 0.495"),
     (CUBE + "material:\n  E: 4.9 mm\n", "material.E", "does not convert to 'Pa'"),
     (CUBE + "material:\n  mu: lots\n", "material.mu", "valid number"),
     (CUBE.replace("edge: 80 mm", "edge: -80 mm"), "object.dimensions.edge", "greater than 0"),
@@ -203,7 +209,7 @@ def test_unreachable_grasp_is_reported_before_the_closing(tmp_path, capsys):
 def test_sweep_error_names_the_value(tmp_path):
     path = tmp_path / "s.yaml"
     path.write_text(CUBE + "sweep:\n  material.nu: [0.3, 0.7]\n")
-    with pytest.raises(ScenarioError, match=r"material\.nu.*less than 0\.5.*sweep value"):
+    with pytest.raises(ScenarioError, match=r"material\.nu.*less than or equal to 0\.495.*sweep value"):
         load_scenarios(path)
 
 
@@ -217,36 +223,19 @@ def test_rotated_object_is_refused(tmp_path, capsys):
     assert "object" in err and "B must be 0" in err
 
 
-def test_rounded_user_mesh_calibrates_like_the_cube():
-    """The peanut rests on a single lowest node (session 1's platen calibration was singular there and
-    the run was refused); calibrated in uniaxial stress on its surface, its body model gets the
-    cube's alpha within 10 % (no build: the model is only generated)."""
+def test_a_mesh_that_cannot_carry_the_body_law_is_refused_before_a_build(monkeypatch):
+    """A mesh with a tetrahedron of no positive volume (here forced in the body's mesh check) stops with
+    the field named, before any code generation."""
+    from orchestrator.sim import body
     from orchestrator.run import pipeline as P
-    from orchestrator.grasp.liftable import GraspContacts, paper_grasp
-    from orchestrator.sim.body import body_spec
 
-    def alpha(mesh, contacts):
-        return body_spec(mesh, contacts, R=0.01, gap=2e-3, max_depth=0.02)[0].alpha
+    def broken(nodes, tets):
+        raise ValueError("2 tetrahedra have non-positive volume")
 
+    monkeypatch.setattr(body.TetNetwork, "from_arrays", staticmethod(broken))
+    monkeypatch.setattr(body, "build_fmu", lambda *a, **k: pytest.fail("no build for a broken mesh"))
     scn = load_scenario(SCENARIOS / "peanut.yaml")
     obj = P.prepare_object(scn)
     grasp = P.synthesize_grasp(scn, obj)
-    z = np.asarray(obj.mesh.nodes)[:, 2]
-    assert np.sum(z < z.min() + 1e-9) == 1  # a single lowest node: a platen test has no modulus there
-    cube_mesh, cube_contacts = paper_grasp("cube")
-    assert alpha(obj.mesh, GraspContacts(grasp.points, grasp.normals)) == pytest.approx(alpha(cube_mesh, cube_contacts), rel=0.1)
-
-
-def test_a_failed_calibration_is_refused_before_a_build(monkeypatch):
-    """A mesh whose network cannot be calibrated (here forced: alpha < 0) stops with the field named,
-    before any code generation."""
-    from orchestrator.sim import body as closing
-    from orchestrator.run import pipeline as P
-
-    monkeypatch.setattr(closing, "calibrate_alpha", lambda net: -1.0)
-    monkeypatch.setattr(closing, "build_fmu", lambda *a, **k: pytest.fail("no build after a failed calibration"))
-    scn = load_scenario(SCENARIOS / "peanut.yaml")
-    obj = P.prepare_object(scn)
-    grasp = P.synthesize_grasp(scn, obj)
-    with pytest.raises(InputError, match="object.mesh: the mass-spring calibration of this mesh failed"):
+    with pytest.raises(InputError, match="object.mesh: the mesh cannot carry the body law: 2 tetrahedra"):
         P.run_closing(scn, obj, grasp, P.plan_hand(scn, obj, grasp))

@@ -8,11 +8,14 @@ The library does not use the Modelica Standard Library, so that it compiles with
 (rumoca 0.9.20) as well as with OpenModelica or Dymola.</p>
 <ul>
 <li><code>Units</code>: the SI types (named as in <code>Modelica.Units.SI</code>).</li>
-<li><code>Functions</code>: the contact law of the paper (eqs. 4-10) and the nonlinear edge spring law.</li>
+<li><code>Functions</code>: the contact law of the paper (eqs. 4-10).</li>
 <li><code>SingleContact</code>: a rigid hemispherical fingertip indenting and sliding on a foam body.</li>
 <li><code>CompressionTestCube</code>, <code>CompressionTestCylinder</code>: a rigid platen compressing a
-mass-spring specimen, for parameter identification (generated from a mesh by
-<code>orchestrator/model/modelgen.py</code>; regenerate, never edit).</li>
+meshed specimen of a hyperelastic tetrahedral body law (Yeoh; hyperfoam), for parameter identification
+(generated from a mesh and the law by <code>orchestrator/model/modelgen.py</code>; regenerate, never edit).
+Every tetrahedron carries the energy W(I1, I2, J) of a compressible isotropic law; the node forces
+are -dW/dx, written out per tetrahedron (see <code>orchestrator/model/material.py</code> for the laws
+and their uniaxial responses).</li>
 <li><code>Examples</code>: experiments to simulate (<code>PressAndSlide</code>, <code>CompressCube</code>).</li>
 </ul>
 <p>The grasp bodies of <code>softgrasp run</code> are generated per mesh and grasp as

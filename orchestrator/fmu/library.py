@@ -13,8 +13,11 @@ import re
 import zipfile
 from pathlib import Path
 
+import numpy as np
+
+from ..geometry.meshing import mesh_primitive
 from ..model import modelgen
-from ..model.material import Hyperfoam, Yeoh
+from ..model.material import Hyperfoam, Law, NeoHookean, Yeoh
 from ..files import scratch
 from ..paths import FMU_DIR, LIBRARY_DIR
 from .build import DEFAULT_OPT, BuildReport, build_fmu
@@ -74,11 +77,28 @@ LIBRARY_SPECIMENS = {"CompressionTestCube": ("cube", 0.04, 0.04, Yeoh()),
 SPECIMEN_NODES = 60
 
 
+def compression_specimen(shape: str, width: float = 0.04, height: float = 0.04, *, law: Law | None = None,
+                         target_nodes: int = 120, bonded: bool = False, name: str | None = None) -> modelgen.Specimen:
+    """The meshed specimen of a compression test (gmsh, deterministic), bottom on z = 0."""
+    if shape == "cube":
+        if abs(width - height) > 1e-12:
+            mesh = mesh_primitive("box", {"x": width, "y": width, "z": height}, target_nodes=target_nodes)
+        else:
+            mesh = mesh_primitive("cube", {"edge": width}, target_nodes=target_nodes)
+    elif shape == "cylinder":
+        mesh = mesh_primitive("cylinder", {"radius": width / 2, "length": height, "axis": "z"}, target_nodes=target_nodes)
+    else:
+        raise ValueError(f"unknown specimen shape {shape!r}")
+    nodes = np.asarray(mesh.nodes) - np.array([0.0, 0.0, float(np.min(mesh.nodes[:, 2]))])
+    return modelgen.Specimen(name or "CompressionTest" + shape.capitalize(), shape, width, height, nodes,
+                    np.asarray(mesh.tets), law or NeoHookean(), bonded)
+
+
 def generated_members() -> dict[str, str]:
     """File name -> Modelica text of every generated library member."""
     out = {}
     for name, (shape, width, height, law) in LIBRARY_SPECIMENS.items():
-        spec = modelgen.compression_specimen(shape, width, height, law=law, target_nodes=SPECIMEN_NODES, name=name)
+        spec = compression_specimen(shape, width, height, law=law, target_nodes=SPECIMEN_NODES, name=name)
         out[f"{spec.model_name}.mo"] = modelgen.compression_test_model(spec)
     return out
 

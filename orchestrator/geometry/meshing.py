@@ -1,7 +1,7 @@
 """Tetrahedral meshes of the objects to grasp (SI: metres).
 
-The deformable object is a mass-spring network on a tetrahedral mesh: lumped masses on the nodes,
-springs on the edges of the tetrahedra. This module makes those meshes, of the paper's primitives
+The deformable object is a hyperelastic body on a tetrahedral mesh: lumped masses on the nodes,
+an energy per tetrahedron. This module makes those meshes, of the paper's primitives
 (sphere, cube, cylinder; also a box) or of a closed user surface (STL, OBJ, PLY, ... read by trimesh),
 with the gmsh mesher (PyPI wheel, imported only when meshing). The resolution is chosen by a target
 node count (the mesh size is searched until the count is within a few % of the request) or by a mesh

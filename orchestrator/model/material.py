@@ -698,7 +698,17 @@ def law_from_document(doc: dict) -> Law:
     for p in LAWS[name].parameter_table():
         if p.name not in ("E", "nu") and p.name in doc:
             params[p.name] = doc[p.name]
-    return make_law(name, **params)
+    return make_law(name, **{k: _number(v) for k, v in params.items()})
+
+
+def _number(value):
+    """YAML 1.1 reads ``3.5e6`` (no dot before the exponent sign) as a string: take it as the number it is."""
+    if isinstance(value, str):
+        try:
+            return float(value)
+        except ValueError:
+            return value
+    return value
 
 
 # --------------------------------------------------------------------------------------------------

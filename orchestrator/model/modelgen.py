@@ -242,26 +242,6 @@ class Specimen:
         return self.width ** 2 if self.shape == "cube" else math.pi * self.width ** 2 / 4
 
 
-def compression_specimen(shape: str, width: float = 0.04, height: float = 0.04, *, law: Law | None = None,
-                         target_nodes: int = 120, bonded: bool = False, name: str | None = None) -> Specimen:
-    """The meshed specimen of a compression test (gmsh, deterministic), bottom on z = 0."""
-    from ..geometry.meshing import mesh_primitive
-    from .material import NeoHookean
-
-    if shape == "cube":
-        if abs(width - height) > 1e-12:
-            mesh = mesh_primitive("box", {"x": width, "y": width, "z": height}, target_nodes=target_nodes)
-        else:
-            mesh = mesh_primitive("cube", {"edge": width}, target_nodes=target_nodes)
-    elif shape == "cylinder":
-        mesh = mesh_primitive("cylinder", {"radius": width / 2, "length": height, "axis": "z"}, target_nodes=target_nodes)
-    else:
-        raise ValueError(f"unknown specimen shape {shape!r}")
-    nodes = np.asarray(mesh.nodes) - np.array([0.0, 0.0, float(np.min(mesh.nodes[:, 2]))])
-    return Specimen(name or "CompressionTest" + shape.capitalize(), shape, width, height, nodes,
-                    np.asarray(mesh.tets), law or NeoHookean(), bonded)
-
-
 def compression_test_model(spec: Specimen) -> str:
     """Modelica text of a compression test of ``spec`` between rigid platens.
 
