@@ -19,28 +19,62 @@ def single_contact_fmu() -> Path:
     return path
 
 
-#: planning material of the cube closing shared by the tests (FMU parameter names, SI; the rest are the
-#: FMU's defaults): the scenario cube's density and friction
+#: planning material of the paper-object closings shared by the tests (FMU parameter names, SI; the rest
+#: are the FMU's defaults): the scenario cube's density and friction
 CUBE_PLANNING = {"rho": 50.0, "mu": 0.5}
+
+
+def _paper_body(name: str):
+    from orchestrator.sim.body import body_fmu
+    from orchestrator.grasp.liftable import paper_grasp
+
+    mesh, contacts = paper_grasp(name)
+    return mesh, contacts, body_fmu(mesh, contacts, R=0.01)
+
+
+def _dynamic_closing(body):
+    from orchestrator.sim.options import ClosingOptions
+    from orchestrator.sim.closing import close_grasp
+
+    _mesh, contacts, fmu = body
+    return close_grasp(fmu, contacts, CUBE_PLANNING, ClosingOptions())
 
 
 @pytest.fixture(scope="session")
 def cube_body():
     """The paper's cube, its Algorithm-1 grasp on the liftable points and its body FMU (the committed
     fmus/GraspBodyCube.fmu): (mesh, contacts, fmu)."""
-    from orchestrator.sim.body import body_fmu
-    from orchestrator.grasp.liftable import paper_grasp
+    return _paper_body("cube")
 
-    mesh, contacts = paper_grasp("cube")
-    return mesh, contacts, body_fmu(mesh, contacts, R=0.01)
+
+@pytest.fixture(scope="session")
+def sphere_body():
+    """The paper's sphere as :func:`cube_body` (fmus/GraspBodySphere.fmu)."""
+    return _paper_body("sphere")
+
+
+@pytest.fixture(scope="session")
+def cylinder_body():
+    """The paper's lying cylinder as :func:`cube_body` (fmus/GraspBodyCylinder.fmu)."""
+    return _paper_body("cylinder")
 
 
 @pytest.fixture(scope="session")
 def cube_closing(cube_body):
-    """One closing of the cube with the default ClosingOptions and CUBE_PLANNING (about 35 s): its
-    per-finger thresholds are the plan that tests/test_execution.py executes."""
-    from orchestrator.sim.options import ClosingOptions
-    from orchestrator.sim.closing import close_grasp
+    """One dynamic closing (close_grasp) of the cube with the default ClosingOptions and CUBE_PLANNING
+    (about 35 s): its per-finger thresholds are the plan that tests/test_execution.py executes, and
+    the reference of the quasi-static path (tests/test_quasistatic.py)."""
+    return _dynamic_closing(cube_body)
 
-    _mesh, contacts, fmu = cube_body
-    return close_grasp(fmu, contacts, CUBE_PLANNING, ClosingOptions())
+
+@pytest.fixture(scope="session")
+def sphere_closing(sphere_body):
+    """The dynamic closing of the sphere as :func:`cube_closing` (about 40-60 s; tests/test_closing.py,
+    tests/test_quasistatic.py)."""
+    return _dynamic_closing(sphere_body)
+
+
+@pytest.fixture(scope="session")
+def cylinder_closing(cylinder_body):
+    """The dynamic closing of the cylinder as :func:`cube_closing` (about 45-80 s)."""
+    return _dynamic_closing(cylinder_body)

@@ -132,17 +132,18 @@ def test_liftable_points_keep_near_horizontal_normals():
 
 
 @pytest.mark.parametrize("name", ["sphere", "cylinder"])
-def test_rounded_paper_objects_close_and_hold(name):
+def test_rounded_paper_objects_close_and_hold(name, request):
     """The paper's sphere and lying cylinder (their committed body FMUs): static equilibrium with
     fingers + table + gravity balanced, contacts inside their friction cones, thresholds that hold
     the weight with the safety factor once forces redistribute, and a lift check that holds. About
-    1-2 min each. (Session 1's platen calibration gave the cylinder negative springs: it stalled.)"""
+    1-2 min each (the session fixtures of tests/conftest.py, {"rho": 50, "mu": 0.5}, shared with
+    tests/test_quasistatic.py). (Session 1's platen calibration gave the cylinder negative springs:
+    it stalled.)"""
     from orchestrator.grasp.quality import holding_capacity
 
-    mesh, contacts = paper_grasp(name)
-    fmu = body_fmu(mesh, contacts, R=0.01)
+    _mesh, _contacts, fmu = request.getfixturevalue(f"{name}_body")
     assert fmu.cached and fmu.path.parent.name == "fmus"
-    r = close_grasp(fmu, contacts, {"rho": 50.0, "mu": 0.5}, ClosingOptions())
+    r = request.getfixturevalue(f"{name}_closing")
     assert r.equilibrium, r.reason
     weight = 50.0 * fmu.mass_per_density * G
     at = r.trace[r.trace.time <= r.equilibrium_time + 1e-12].iloc[-1]

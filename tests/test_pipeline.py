@@ -1,6 +1,7 @@
-"""End to end on the bundled cube scenario (one real closing and its emulated execution, shared by the
-assertions), determinism, a closing without static equilibrium (best state and traces written, exit
-code 1), and an execution that fails with an error (closing results kept, reported, exit code 1)."""
+"""End to end on the bundled cube scenario (one real closing, on the default quasi-static path, and its
+emulated execution, shared by the assertions), determinism, a closing without static equilibrium (the
+dynamic path within a short pseudo-time: best state and traces written, exit code 1), and an execution
+that fails with an error (closing results kept, reported, exit code 1)."""
 
 import json
 import shutil
@@ -58,8 +59,14 @@ def test_summary_is_consistent(cube_run, summary):
     assert np.all(th > 0)
     assert sorted(c["thresholds_by_hand_finger_N"]) == sorted(c["thresholds_N"])
     assert c["equilibrium"] is True
-    assert 0 < c["equilibrium_time_s"] < c["end_time_s"] <= c["t_max_s"] + 2.0
-    assert all(0 < t < c["equilibrium_time_s"] for t in c["touch_times_s"])
+    # the default path: quasi-static, no time (the dynamic path's pseudo-times are None), increments and
+    # the physical closing duration at the hand's finger speed instead; each finger touched, then advanced
+    assert c["method"] == c["method_requested"] == "quasistatic" and c["fallback_reason"] is None
+    assert c["equilibrium_pseudo_time_s"] is None and c["end_pseudo_time_s"] is None
+    assert c["touch_pseudo_times_s"] == [None, None, None]
+    assert c["increments"] >= 1
+    assert all(0 < t < a for t, a in zip(c["touch_distances_mm"], c["finger_advance_mm"]))
+    assert c["closing_duration_s"] == pytest.approx(max(c["finger_advance_mm"]) / c["finger_speed_mm_s"])
     assert isinstance(s["stable"], bool) and s["stable"] == c["stable"] and s["reason"]
     # the thresholds hold the object's weight through friction (safety factor 2)
     weight = s["object"]["mass_kg"] * 9.81
@@ -70,7 +77,8 @@ def test_summary_is_consistent(cube_run, summary):
     trace = pd.read_parquet(cube_run[1] / "closing_trace.parquet")
     assert set(trace.phase) == {"close", "lift"}
     assert trace.fn0.iloc[-1] >= 0 and len(trace) == len(pd.read_csv(cube_run[1] / "closing_trace.csv"))
-    at_eq = trace[trace.time <= c["equilibrium_time_s"] + 1e-12].iloc[-1]
+    assert "time" not in trace and list(trace.increment) == list(range(len(trace)))  # numbered, not timed
+    at_eq = trace[trace.phase == "close"].iloc[-1]  # the threshold state
     assert [at_eq[f"fn{f}"] for f in range(3)] == pytest.approx(c["thresholds_N"], rel=1e-9)
 
 
@@ -129,7 +137,8 @@ def test_same_scenario_twice_gives_identical_thresholds(closing_only, summary):
     _scn, rep = closing_only
     assert "execution" not in rep.summary and "execution" not in rep.summary["timings_s"]
     assert rep.summary["closing"]["thresholds_N"] == summary["closing"]["thresholds_N"]
-    assert rep.summary["closing"]["equilibrium_time_s"] == summary["closing"]["equilibrium_time_s"]
+    for key in ("method", "increments", "finger_advance_mm", "closing_duration_s"):
+        assert rep.summary["closing"][key] == summary["closing"][key], key
 
 
 def test_an_execution_error_is_reported_and_the_closing_results_kept(closing_only, tmp_path, capsys, monkeypatch):
@@ -163,7 +172,9 @@ def test_an_execution_error_is_reported_and_the_closing_results_kept(closing_onl
 
 
 def test_no_equilibrium_reports_best_state_and_traces(tmp_path, capsys):
-    text = CUBE.read_text().replace("name: cube", "name: cube-short") + "simulation:\n  end_time: 0.3 s\n"
+    """The dynamic path within 0.3 s of pseudo-time (the quasi-static path has no time limit)."""
+    text = (CUBE.read_text().replace("name: cube", "name: cube-short")
+            + "simulation:\n  method: dynamic\n  end_time: 0.3 s\n")
     path = tmp_path / "short.yaml"
     path.write_text(text)
     code = main(["run", str(path), "--out", str(tmp_path / "results"), "--quiet"])
@@ -174,7 +185,9 @@ def test_no_equilibrium_reports_best_state_and_traces(tmp_path, capsys):
     s = json.loads((res / "summary.json").read_text())
     assert s["status"] == "no_equilibrium" and s["complete"] is True
     c = s["closing"]
-    assert c["equilibrium"] is False and c["equilibrium_time_s"] is None and c["stable"] is False
+    assert c["equilibrium"] is False and c["equilibrium_pseudo_time_s"] is None and c["stable"] is False
+    assert c["method"] == c["method_requested"] == "dynamic" and c["fallback_reason"] is None
+    assert c["closing_duration_s"] is None and c["end_pseudo_time_s"] == pytest.approx(0.3, abs=2e-3)
     assert "no static equilibrium" in c["reason"] and c["residuals"]
     assert (res / "closing_trace.csv").is_file() and (res / "closing.png").is_file()
     # cube.yaml's execution section: not run without thresholds, and the summary says so

@@ -21,7 +21,10 @@ def add_arguments(parser) -> None:
     parser.add_argument("--plant-mu", type=float, default=1.0, metavar="FACTOR", help="plant mu / planning mu (default 1)")
     parser.add_argument("--plant-mass", type=float, default=1.0, metavar="FACTOR", help="plant rho / planning rho (default 1)")
     parser.add_argument("--thresholds", type=float, nargs=3, metavar="N", help="planned per-finger thresholds [N] "
-                        "(default: computed by the closing co-simulation on the planning model)")
+                        "(default: computed by the closing on the planning model)")
+    parser.add_argument("--method", choices=["quasistatic", "dynamic"], default="quasistatic",
+                        help="closing path of the planning (default quasistatic: static equilibria by Newton, the dynamic "
+                        "relaxation as fallback)")
     parser.add_argument("--scale", type=float, default=1.0, help="thresholds x this factor (default 1)")
     parser.add_argument("--rate", type=float, default=DesignSpec().rate, help="controller rate [Hz, FMU clock]")
     parser.add_argument("--a-peak", type=float, default=CarryPath().peak_acceleration,
@@ -44,6 +47,7 @@ def run(args) -> int:
     from ..grasp.liftable import paper_grasp
     from ..sim.body import body_fmu
     from ..sim.closing import close_grasp
+    from ..sim.quasistatic import close_quasistatic
     from ..sim.execution import (WORST_CASES, CarryPath, DesignSpec, SensorModel, design_controller, execute, perturbed,
                                  robustness, threshold_margin, write_execution_outputs, write_robustness)
     from ..sim.options import ClosingOptions
@@ -66,7 +70,12 @@ def run(args) -> int:
             raise InputError(f"must be > 0, got {args.thresholds}", field="--thresholds")
         thresholds = np.array(args.thresholds) * args.scale
     else:
-        plan = close_grasp(fmu, contacts, planning, ClosingOptions())
+        if args.method == "quasistatic":
+            plan = close_quasistatic(fmu, contacts, planning, ClosingOptions(), mesh=mesh)
+        else:
+            plan = close_grasp(fmu, contacts, planning, ClosingOptions())
+        if plan.fallback_reason:
+            print(f"planning closing: the quasi-static path gave way to the dynamic one: {plan.fallback_reason}")
         if not plan.equilibrium:
             print(f"planning closing failed: {plan.reason}")
             return 1

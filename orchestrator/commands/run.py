@@ -1,7 +1,7 @@
 """`softgrasp run SCENARIO.yaml`: the whole pipeline of one scenario, written to results/<name>/.
 
 Stages: mesh -> synthesis (Algorithm 1) -> hand pregrasp (Algorithm 2) -> arm IK and approach
-trajectory -> closing co-simulation and lift check -> with an ``execution`` section, the emulated
+trajectory -> closing (quasi-static or dynamic, ``simulation.method``) and lift check -> with an ``execution`` section, the emulated
 force-controlled execution (see :mod:`orchestrator.run.pipeline`). Exit codes: 0 done (stable or not,
 executed or not: see summary.json), 1 no static equilibrium (the result directory holds the best state
 and the traces) or the execution failed with an error (the closing's results are written), 2 a user
@@ -50,8 +50,14 @@ def run(args) -> int:
         print(f"warning: {w}")
     if "closing" in s:
         c = s["closing"]
-        print(f"closing: thresholds {', '.join(f'{v:.3f}' for v in c['thresholds_N'])} N, "
-              + (f"equilibrium at {c['equilibrium_time_s']:.3f} s" if c["equilibrium"] else "NO equilibrium"))
+        if c["equilibrium"]:
+            how = (f"{c['increments']} increments, {c['closing_duration_s'] * 1e3:.1f} ms at the hand's finger speed"
+                   + (f", equilibrium at {c['equilibrium_pseudo_time_s']:.3f} s of pseudo-time" if c["method"] == "dynamic" else ""))
+        else:
+            how = "NO equilibrium"
+        print(f"closing ({c['method']}): thresholds {', '.join(f'{v:.3f}' for v in c['thresholds_N'])} N, {how}")
+        if c["fallback_reason"]:
+            print(f"closing: the quasi-static path gave way to the dynamic one: {c['fallback_reason']}")
         print(f"lift check: {'stable' if c['stable'] else 'NOT stable'}: {c['reason']}")
     if "execution" in s:
         e = s["execution"]
@@ -69,8 +75,11 @@ def run(args) -> int:
                   f"(tried {m['scales_tried']})")
     print(f"wrote {rep.out_dir}/ ({', '.join(s['files'])}) in {s['timings_s']['total']:.1f} s")
     if rep.status == "no_equilibrium":
+        fallback = s["closing"].get("fallback_reason")
+        why = f" (the quasi-static path found none either: {fallback})" if fallback else ""
         print(f"softgrasp run: error: {scn.source}: simulation.end_time: the closing reached no static equilibrium "
-              f"within {scn.simulation.end_time:g} s; the best state and the traces are in {rep.out_dir}", file=sys.stderr)
+              f"within {scn.simulation.end_time:g} s of pseudo-time{why}; the best state and the traces are in "
+              f"{rep.out_dir}", file=sys.stderr)
         return 1
     if rep.status == "execution_error":
         print(f"softgrasp run: error: {scn.source}: execution: {s['execution']['reason']}"

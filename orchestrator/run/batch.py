@@ -43,7 +43,7 @@ from .sweeps import expand
 __all__ = ["PlannedRun", "BatchResult", "collect", "is_complete", "run_batch", "SUMMARY_COLUMNS", "write_summary_csv"]
 
 SUMMARY_COLUMNS = ["scenario", "status", "stable", "f1_N", "f2_N", "f3_N", "Q1", "Q2_mm", "epsilon",
-                   "equilibrium_time_s", "executed", "settle_err_max_pct", "object_slip_mm", "robustness_passed",
+                   "method", "increments", "equilibrium_pseudo_time_s", "executed", "settle_err_max_pct", "object_slip_mm", "robustness_passed",
                    "total_s", "mesh_s", "synthesis_s", "pregrasp_s", "arm_s", "fmu_s", "closing_s", "execution_s",
                    "robustness_s", "skipped", "failed_stage", "reason", "source", "result"]
 PROGRESS_TOPIC = "softgrasp-progress"
@@ -158,7 +158,9 @@ def _row(name: str, summary: dict | None, *, source: str, result: str = "", stat
     row.update(Q1=syn.get("Q1", ""), Q2_mm=syn.get("Q2_mm", ""), epsilon=syn.get("epsilon", ""))
     clo = summary.get("closing")
     if clo:
-        row.update(stable=clo["stable"], equilibrium_time_s=clo["equilibrium_time_s"] if clo["equilibrium_time_s"] is not None else "")
+        row.update(stable=clo["stable"], method=clo.get("method", "dynamic"), increments=clo.get("increments", ""),
+                   equilibrium_pseudo_time_s="" if clo.get("equilibrium_pseudo_time_s") is None
+                   else clo["equilibrium_pseudo_time_s"])
         row.update({f"f{f + 1}_N": clo["thresholds_N"][f] for f in range(3)})
         row["reason"] = reason or clo["reason"]
     exe = summary.get("execution")
@@ -506,7 +508,7 @@ def _cell(v):
 
 def table_text(rows: list[dict]) -> str:
     """The summary table as plain text (for terminals without rich)."""
-    cols = ["scenario", "status", "stable", "f1_N", "f2_N", "f3_N", "Q1", "Q2_mm", "equilibrium_time_s", "total_s"]
+    cols = ["scenario", "status", "stable", "f1_N", "f2_N", "f3_N", "Q1", "Q2_mm", "method", "increments", "total_s"]
     cells = [[_fmt(r.get(c, "")) for c in cols] for r in rows]
     widths = [max(len(c), *(len(x[i]) for x in cells)) for i, c in enumerate(cols)]
     lines = ["  ".join(c.ljust(w) for c, w in zip(cols, widths))]

@@ -7,7 +7,7 @@ Each stage is a function a Python user can call on its own::
     syn = synthesize_grasp(run, obj)          # Algorithm 1: 3 contacts, Q1, Q2, epsilon
     hand = plan_hand(run, obj, syn)           # Algorithm 2: q_M1..q_M4, TCP pose
     arm = plan_arm(run, obj, hand)            # arm IK, approach trajectory, collision check
-    clo = run_closing(run, obj, syn, hand)    # closing co-simulation + lift check (the body FMU)
+    clo = run_closing(run, obj, syn, hand)    # closing (quasi-static or dynamic) + lift check (the body FMU)
     exe = run_execution_stage(run, clo)       # with an `execution` section: force control, carry, robustness
     report = run_scenario(run, "results")     # all of it, written to results/<name>/
 
@@ -247,10 +247,13 @@ def _hand_paths(run: RunOptions, grasp) -> tuple[np.ndarray, float]:
 
 
 def run_closing(run: RunOptions | Scenario, obj: ObjectModel, syn, grasp, *, progress: Progress | None = None) -> ClosingStage:
-    """Body FMU (committed, cached or built: ~90 s) and the closing co-simulation with the lift check."""
+    """Body FMU (committed, cached or built: ~90 s) and the closing with the lift check, on the path of
+    ``simulation.method``: quasi-static (static equilibria by Newton; the dynamic path when it finds
+    none, with the reason in the result) or dynamic (dynamic relaxation in co-simulation)."""
     from ..grasp.liftable import GraspContacts
     from ..sim.body import CalibrationError, body_fmu
     from ..sim.closing import close_grasp
+    from ..sim.quasistatic import close_quasistatic
 
     run = _options(run)
     contacts = GraspContacts(syn.points, syn.normals)
@@ -263,7 +266,11 @@ def run_closing(run: RunOptions | Scenario, obj: ObjectModel, syn, grasp, *, pro
     build_s = time.perf_counter() - t0
     if progress:
         progress("closing")
-    result = close_grasp(fmu, contacts, run.body_parameters, run.closing, paths=paths)
+    if run.method == "quasistatic":
+        result = close_quasistatic(fmu, contacts, run.body_parameters, run.closing, run.quasistatic, mesh=obj.mesh,
+                                   paths=paths)
+    else:
+        result = close_grasp(fmu, contacts, run.body_parameters, run.closing, paths=paths)
     return ClosingStage(fmu, contacts, result, paths, build_s, path_depth)
 
 

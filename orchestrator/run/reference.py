@@ -114,8 +114,9 @@ transient, not the static thresholds.
 Invalid YAML, an unknown field (with the nearest valid name), a wrong type or unit, a value out
 of range, a missing mesh or material file, an unreachable grasp: one line naming the file and the
 dotted field, exit code 2, nothing written. A closing that reaches no static equilibrium within
-`simulation.end_time`: the result directory is written (status `no_equilibrium`, the best state
-and the traces so far) and the exit code is 1. Results are written to a temporary directory and
+`simulation.end_time` (dynamic path), or whose quasi-static path finds no equilibrium and falls
+back to such a dynamic closing: the result directory is written (status `no_equilibrium`, the best
+state and the traces so far) and the exit code is 1. Results are written to a temporary directory and
 renamed: a result directory is never half-written.
 
 ## Sweeps
@@ -185,13 +186,26 @@ again). An unsuccessful execution (a drop, a slip) is a result: exit code 0.
 
 ## Result files
 
-`summary.json` (contacts, Q1, Q2, epsilon, q_M1..q_M4, TCP pose, arm joints, thresholds, equilibrium
-time, stable and reason, FMU file and SHA-256, timings per stage, package versions, warnings),
+`summary.json` (contacts, Q1, Q2, epsilon, q_M1..q_M4, TCP pose, arm joints, thresholds, closing
+path, increments and physical closing duration, stable and reason, FMU file and SHA-256, timings per stage, package versions, warnings),
 `scenario.yaml` (the scenario as run, every default written out; mesh and material files copied
 next to it), `synthesis.png`, `pregrasp.png`, `trajectory.csv` (arm and hand joints over the
-approach), `closing_trace.csv` / `.parquet` (every communication step: fingertip commands, per
-finger fn/ft/delta/slipping, COM, net force, phase close/lift), `closing.png` (finger forces, Figure
-13; COM and slip during the lift check).
+approach), `closing_trace.csv` / `.parquet` (per finger fn/ft/delta, COM, net force, phase
+close/lift: with `simulation.method: quasistatic` one row per static equilibrium, numbered by
+`increment`, no time; with `dynamic` one row per communication step, `time` in pseudo-time),
+`closing.png` (finger forces, Figure 13; COM and slip during the lift check).
+
+## Closing paths and time
+
+`simulation.method` chooses how each increment of the paper's iterative closing settles:
+`quasistatic` (default) solves the static equilibrium by Newton on the body FMU's Model Exchange
+residual (no time at all; `closing.increments` counts the settled states); `dynamic` integrates
+the mass-scaled body in co-simulation until it rests (its times, `*_pseudo_time_s`, are
+pseudo-times: the inertia is scaled by `simulation.mass_scale`). When the quasi-static path finds
+no equilibrium it falls back to the dynamic one: `closing.method` says which path ran and
+`closing.fallback_reason` why. Both report `closing.closing_duration_s`, the physical duration of
+the closing: the largest fingertip advance at the Barrett hand's fingertip speed
+(`closing.finger_speed_mm_s`, `orchestrator.sim.options.BH8_FINGERTIP_SPEED`).
 
 ## Fields
 """

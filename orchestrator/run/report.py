@@ -15,35 +15,45 @@ from .scenario import Scenario
 
 
 def _plot_closing(path: Path, clo, grasp) -> None:
+    """Finger forces and the object's motion along the closing and the lift check: against pseudo-time
+    (dynamic path) or the number of the static equilibrium (quasi-static path, which has no time)."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    tr = clo.result.trace
+    from ..sim.closing import equilibrium_position, trace_axis
+
+    r = clo.result
+    tr = r.trace
+    x, xlabel = trace_axis(tr)
+    marker = None if "time" in tr else "."
     fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(12, 4.5))
     finger_of = {f: k for k, f in enumerate(grasp.assignment)}
     for f in range(3):
-        ax1.plot(tr.time, tr[out("fn", f)], label=f"contact {f + 1} (hand finger {finger_of[f] + 1})")
-    if clo.result.equilibrium_time is not None:
-        ax1.axvline(clo.result.equilibrium_time, c="k", ls="--", lw=1, label="static equilibrium")
-    ax1.set_xlabel("numerical time (s)"); ax1.set_ylabel("normal force (N)"); ax1.grid(alpha=0.3)
-    ax1.set_title("Closing: finger forces (Figure 13)"); ax1.legend(fontsize=8)
+        ax1.plot(x, tr[out("fn", f)], marker=marker, label=f"contact {f + 1} (hand finger {finger_of[f] + 1})")
+    at = equilibrium_position(r)
+    if at is not None:
+        ax1.axvline(at, c="k", ls="--", lw=1, label="static equilibrium (thresholds)")
+    ax1.set_xlabel(xlabel); ax1.set_ylabel("normal force (N)"); ax1.grid(alpha=0.3)
+    path_name = r.method + (" (fallback)" if r.fallback_reason else "")
+    ax1.set_title(f"Closing, {path_name} path: finger forces (Figure 13)"); ax1.legend(fontsize=8)
     for ax_name in "xyz":
         if f"com{ax_name}" in tr:
             col = tr[f"com{ax_name}"]
-            ax2.plot(tr.time, (col - col.iloc[0]) * 1e3, label=f"COM {ax_name} - start")
+            ax2.plot(x, (col - col.iloc[0]) * 1e3, marker=marker, label=f"COM {ax_name} - start")
     lo = ax2.get_ylim()[0]
-    for f in range(3):  # slipping intervals as ticks under the curves
-        if f"slipping{f}" in tr:
-            t_slip = tr.time[tr[out("slipping", f)] > 0.5]
-            ax2.plot(t_slip, np.full(len(t_slip), lo - 0.05 * (f + 1)), "|", ms=4, label=f"contact {f + 1} slipping")
-    lift = tr.time[tr.phase == "lift"] if "phase" in tr else []
+    for f in range(3):  # slipping (dynamic) or sliding (quasi-static return mapping) states as ticks under the curves
+        flag = f"slipping{f}" if "time" in tr else f"sliding{f}"
+        if flag in tr:
+            x_slip = x[tr[flag] > 0.5]
+            ax2.plot(x_slip, np.full(len(x_slip), lo - 0.05 * (f + 1)), "|", ms=4, label=f"contact {f + 1} slipping")
+    lift = x[tr.phase == "lift"] if "phase" in tr else []
     if len(lift):
         ax2.axvspan(lift.iloc[0], lift.iloc[-1], color="tab:orange", alpha=0.15, label="lift check (table lowered)")
     ax2.set_ylabel("mm")
-    ax2.set_xlabel("numerical time (s)"); ax2.grid(alpha=0.3); ax2.legend(fontsize=8)
-    ax2.set_title("Object motion; lift check: " + ("stable" if clo.result.stable else "NOT stable"))
+    ax2.set_xlabel(xlabel); ax2.grid(alpha=0.3); ax2.legend(fontsize=8)
+    ax2.set_title("Object motion; lift check: " + ("stable" if r.stable else "NOT stable"))
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)

@@ -17,7 +17,8 @@ from pathlib import Path
 
 from ..errors import InputError
 from ..model.interface import GRASP_BODY_PARAMETER
-from ..sim.options import CarryPath, ClosingOptions, DesignSpec, DriveModel, ExecutionOptions, SensorModel
+from ..sim.options import (CarryPath, ClosingOptions, DesignSpec, DriveModel, ExecutionOptions, QuasiStaticOptions,
+                           SensorModel)
 from .inputs import inputs_hash
 from .scenario import Scenario, material_values
 
@@ -93,6 +94,8 @@ class RunOptions:
     body_parameters: dict            # grasp-body FMU parameters (FMU names, SI)
     inputs_sha256: str               # the resolved inputs' hash (orchestrator.run.inputs)
     closing: ClosingOptions
+    method: str                      # the closing path: "quasistatic" or "dynamic" (orchestrator.sim.closing.METHODS)
+    quasistatic: QuasiStaticOptions  # the quasi-static path's numerics
     paths: str                       # "straight" or "hand"
     execution: ExecutionPlan | None
     formats: tuple
@@ -178,6 +181,7 @@ def resolve(scn: Scenario) -> RunOptions:
     return RunOptions(scenario=scn, name=scn.name, source=scn.source, object=obj, synthesis=syn,
                       fingertip_radius=scn.fingertip.radius * MM, coupled=scn.hand.coupled, q_start=q_start,
                       body_parameters=body_parameters(scn), inputs_sha256=inputs_hash(scn),
-                      closing=closing_options(scn), paths=scn.simulation.paths,
+                      closing=closing_options(scn), method=scn.simulation.method,
+                      quasistatic=QuasiStaticOptions(), paths=scn.simulation.paths,
                       execution=execution_plan(scn), formats=tuple(scn.outputs.formats), plots=scn.outputs.plots,
                       stop_after=scn.stop_after, out_dir=scn.outputs.dir)

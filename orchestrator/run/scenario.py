@@ -293,11 +293,16 @@ class Synthesis(_Strict):
 class Simulation(_Strict):
     """The closing co-simulation and the lift check (orchestrator.sim.closing)."""
 
-    solver: Literal["CS"] = Field("CS", description="FMI interface: CS (co-simulation, the FMU's own fixed-step "
-                                  "solver). ME is not offered for the closing: its closed loop (force-limited "
-                                  "fingers) needs stepping with inputs")
-    step: Sec = Q("s", _CO.step, "communication step", gt=0, le=0.01)
-    end_time: Sec = Q("s", _CO.end_time, "give up the closing (no equilibrium) after this numerical time", gt=0, le=100)
+    method: Literal["quasistatic", "dynamic"] = Field(
+        "quasistatic", description="how each closing increment settles: quasistatic (default; static equilibria by "
+        "Newton on the FMU's Model Exchange residual, no time; falls back to dynamic when Newton fails, and the "
+        "summary says why) or dynamic (dynamic relaxation in co-simulation with the inertia scaled by mass_scale, "
+        "in pseudo-time). Both give the same thresholds within 2 % (tests)")
+    solver: Literal["CS"] = Field("CS", description="FMI interface of the dynamic path: CS (co-simulation, the FMU's "
+                                  "own RK45). The quasi-static path evaluates the FMU through Model Exchange")
+    step: Sec = Q("s", _CO.step, "dynamic path: communication step (pseudo-time)", gt=0, le=0.01)
+    end_time: Sec = Q("s", _CO.end_time, "dynamic path: give up the closing (no equilibrium) after this pseudo-time",
+                      gt=0, le=100)
     paths: Literal["straight", "hand"] = Field("straight", description="fingertip paths: straight lines along the "
                                                "inward normals (default, as the closing's own tests) or the hand "
                                                "kinematics' closing paths (hand; with the iterative closing they "
@@ -305,18 +310,18 @@ class Simulation(_Strict):
     force_cap: Newton = Q("N", _CO.force_cap, "per finger: the closing speed falls to zero at this force", gt=0, le=1000)
     safety: float = Q("1", _CO.safety, "closing ends at the first equilibrium whose holding capacity is >= safety x weight", ge=1, le=100)
     max_depth: mm = Q("mm", _CO.max_depth * 1e3, "largest advance of a finger past its touching point", gt=0, le=50)
-    window: Sec = Q("s", _CO.window, "static-equilibrium window", gt=0, le=5)
-    force_tol: float = Q("1", _CO.force_tol, "equilibrium: net force below this fraction of the weight", gt=0, le=1)
-    energy_tol: float = Q("1", _CO.energy_tol, "equilibrium: kinetic energy below this fraction of weight x radius", gt=0, le=1)
-    band_tol: float = Q("1", _CO.band_tol, "equilibrium: largest relative change of a normal force over the window", gt=0, le=1)
+    window: Sec = Q("s", _CO.window, "dynamic path: static-equilibrium window (pseudo-time)", gt=0, le=5)
+    force_tol: float = Q("1", _CO.force_tol, "dynamic path's equilibrium: net force below this fraction of the weight", gt=0, le=1)
+    energy_tol: float = Q("1", _CO.energy_tol, "dynamic path's equilibrium: kinetic energy below this fraction of weight x radius", gt=0, le=1)
+    band_tol: float = Q("1", _CO.band_tol, "dynamic path's equilibrium: largest relative change of a normal force over the window", gt=0, le=1)
     lift_drop: mm = Q("mm", _CO.lift_drop * 1e3, "lift check: how far the table is lowered", gt=0, le=100)
-    lift_time: Sec = Q("s", _CO.lift_time, "lift check: lowering time", gt=0, le=10)
-    lift_hold: Sec = Q("s", _CO.lift_hold, "lift check: hold after lowering", ge=0, le=10)
+    lift_time: Sec = Q("s", _CO.lift_time, "lift check, dynamic path: lowering time (pseudo-time)", gt=0, le=10)
+    lift_hold: Sec = Q("s", _CO.lift_hold, "lift check, dynamic path: hold after lowering (pseudo-time)", ge=0, le=10)
     slip_tol: mm = Q("mm", _CO.slip_tol * 1e3, "lift check: largest slip of a finger or drop of the COM for a stable grasp", gt=0, le=50)
     creep_tol: Annotated[float, _quantity("mm/s")] = Q("mm/s", _CO.creep_tol * 1e3,
-                                                        "lift check: largest sliding speed of the object at the end of "
-                                                        "the hold", gt=0, le=100)
-    mass_scale: float = Q("1", default("massScale"), "inertia scaling of the quasi-static relaxation (gravity keeps the true mass)",
+                                                        "lift check, dynamic path: largest sliding speed of the object "
+                                                        "at the end of the hold (per second of pseudo-time)", gt=0, le=100)
+    mass_scale: float = Q("1", default("massScale"), "dynamic path: inertia scaling of the dynamic relaxation (gravity keeps the true mass; its times are pseudo-times). The quasi-static path does not depend on it",
                           ge=1, le=1e6)
 
     @model_validator(mode="after")

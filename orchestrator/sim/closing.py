@@ -25,13 +25,18 @@ radius, every contact sticks (inside its friction cone), and every normal force 
 
 Then the **lift check**: the table is lowered away; the object must follow the fingers with a slip
 below ``slip_tol``, else the grasp is unstable and the report names the finger that slipped most.
-Inertia is scaled by the FMU's ``massScale`` (quasi-static relaxation; gravity keeps the true mass):
-times in the traces are numerical times, not physical ones; the thresholds are static and do not
-depend on it (tests check this).
+
+**Time.** Inertia is scaled by the FMU's ``massScale`` (dynamic relaxation; gravity keeps the true
+mass): the times of this path (``equilibrium_time``, ``touch_times``, the trace's ``time``) are
+*pseudo-times*, not physical ones; the thresholds are static and do not depend on them (tests check
+this). The physical closing duration of a result is the fingertip advance at the hand's finger
+speed (``closing_duration``, :attr:`ClosingOptions.finger_speed`). The quasi-static path
+(:mod:`orchestrator.sim.quasistatic`) returns the same :class:`ClosingResult` without any time.
 """
 
 from __future__ import annotations
 
+import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -52,22 +57,55 @@ TRACE_OUTPUTS = (per_finger("fn", "ft", "ftTrial", "delta", "deltaDot", "slippin
                  + [out("kineticEnergy"), out("mass")])
 
 
+#: the closing paths: dynamic relaxation in Co-Simulation (pseudo-time) and static equilibria by Newton
+METHODS = ("quasistatic", "dynamic")
+
+
 @dataclass
 class ClosingResult:
+    """What a closing found, on either path (``method``).
+
+    Times are pseudo-times of the dynamic path (inertia scaled by ``massScale``), None on the
+    quasi-static path, which has none. ``closing_duration`` is physical on both: the largest
+    fingertip advance from the closing's start to the threshold state at the hand's finger speed.
+    The trace has one row per communication step (dynamic: a ``time`` column, pseudo-time) or per
+    solved static state (quasi-static: an ``increment`` column, no time); ``phase`` is ``close`` or
+    ``lift`` on both.
+    """
+
     thresholds: np.ndarray            # (3,) N, normal forces at equilibrium
     tangential: np.ndarray            # (3,) N
     equilibrium: bool
-    equilibrium_time: float | None    # s
-    touch_times: list[float | None]
+    equilibrium_time: float | None    # s of pseudo-time (dynamic path); None on the quasi-static path
+    touch_times: list[float | None]   # s of pseudo-time (dynamic path); None on the quasi-static path
     stable: bool
     reason: str
     lift_slip: np.ndarray             # (3,) m, slip per finger during the lift check
     com_drop: float                   # m, drop of the COM relative to the fingertips during the lift
     trace: pd.DataFrame = field(repr=False)
     residuals: dict = field(default_factory=dict)
+    method: str = "dynamic"           # the path that produced this result (METHODS)
+    fallback_reason: str | None = None  # why the quasi-static path gave way to the dynamic one (None: it did not)
+    increments: int = 0               # settled states of the iterative closing, the first one at the touch included
+    touch_distances: list = field(default_factory=lambda: [None] * 3)  # m along each path where the finger touched
+    finger_advance: np.ndarray = field(default_factory=lambda: np.full(3, np.nan))  # m, path start -> threshold state
+    closing_duration: float | None = None  # s, physical: max(finger_advance) / finger_speed (None: no equilibrium)
+    stats: dict = field(default_factory=dict)  # counts and wall times of the path
 
 
-class _Paths:
+def closing_duration(advance: np.ndarray, o: ClosingOptions) -> float:
+    """The physical duration (s) of a closing whose fingertips advance ``advance`` (3,) m along their
+    paths, all fingers closing together at the hand's finger speed ``o.finger_speed``."""
+    return float(np.max(advance) / o.finger_speed)
+
+
+def closing_parameters(parameters: dict, o: ClosingOptions) -> dict:
+    """The body FMU's parameters of a closing: the closing's numerics (``gamma``, ``ct``, ``fCrit``,
+    ``cTable``), overridden by the caller's ``parameters`` (SI, FMU names)."""
+    return {"gamma": o.gamma, "ct": o.c_t, "fCrit": o.fCrit, "cTable": o.cTable, **dict(parameters)}
+
+
+class FingerPaths:
     """Fingertip-centre paths in the table frame, parametrised by the distance ``s`` (m) travelled
     from the start (R + gap outside the contact): straight inward lines, or waypoints (T, 3, 3)."""
 
@@ -99,6 +137,7 @@ class _Closing:
         self.s = np.zeros(3)
         self.s_touch: list[float | None] = [None, None, None]
         self.touch_t: list[float | None] = [None, None, None]
+        self.increments = 0
         self.phase = "approach"
         self.hold_since: float | None = None
         self.target = np.zeros(3)
@@ -142,28 +181,42 @@ def close_grasp(fmu: BodyFMU, contacts: GraspContacts, parameters: dict, options
     ``parameters``: FMU parameters (SI; the FMU's defaults for the others). ``contacts`` in the
     object frame (m). ``paths`` (optional, (T, 3, 3) in the object frame): fingertip centre
     waypoints from the hand kinematics, followed by arc length instead of the straight lines.
+
+    Times in the result are pseudo-times (module docstring); ``closing_duration`` is physical.
     """
     o = options
+    t0, cpu0 = time.perf_counter(), time.process_time()
     R, rho, mu = (float(parameters.get(name, default(name))) for name in ("R", "rho", "mu"))
     weight = rho * fmu.mass_per_density * G
-    track = _Paths(contacts, np.array([0.0, 0.0, fmu.z_shift]), R, o.approach_gap, paths)
-    params = {"gamma": o.gamma, "ct": o.c_t, "fCrit": o.fCrit, "cTable": o.cTable, **dict(parameters)}
+    track = FingerPaths(contacts, np.array([0.0, 0.0, fmu.z_shift]), R, o.approach_gap, paths)
+    params = closing_parameters(parameters, o)
     window_n = max(2, int(round(o.window / o.step)))
     with GraspBody(fmu, params, track.starts, list(TRACE_OUTPUTS)) as body:
         st, vals, eq_time = _iterative_closing(body, track, weight, mu, R, fmu.radius, o)
         trace_close = body.trace()
         thresholds, tangential = body.fingers(vals, "fn"), body.fingers(vals, "ft")
         residuals = _equilibrium(trace_close.iloc[-window_n:], weight, fmu.radius, o)[1]
+        common = dict(method="dynamic", increments=st.increments, touch_distances=list(st.s_touch),
+                      finger_advance=st.s.copy())
         if eq_time is None:
             trace_close["phase"] = "close"
             return ClosingResult(thresholds, tangential, False, None, st.touch_t, False,
-                                 f"no static equilibrium within {o.end_time:g} s (phase {st.phase}; residuals {residuals})",
-                                 np.full(3, np.nan), float("nan"), trace_close, residuals)
+                                 f"no static equilibrium within {o.end_time:g} s of pseudo-time (phase {st.phase}; "
+                                 f"residuals {residuals})", np.full(3, np.nan), float("nan"), trace_close, residuals,
+                                 **common, stats=_stats(body, t0, cpu0, o))
         lift = _lift_check(body, vals, window_n, o)
+        stats = _stats(body, t0, cpu0, o)
     lift.trace["phase"] = np.where(lift.trace.time <= eq_time + 1e-12, "close", "lift")
     stable, reason = lift.verdict(o)
     return ClosingResult(thresholds, tangential, True, eq_time, st.touch_t, stable, reason, lift.slip, lift.drop,
-                         lift.trace, residuals)
+                         lift.trace, residuals, **common, closing_duration=closing_duration(st.s, o), stats=stats)
+
+
+def _stats(body: GraspBody, t0: float, cpu0: float, o: ClosingOptions) -> dict:
+    """The dynamic path's counts and times: communication steps, pseudo-time, wall and CPU seconds.
+    (Its right-hand-side evaluations happen inside the FMU's own RK45 and are not observable here.)"""
+    return {"communication_steps": int(round(body.time / o.step)), "pseudo_time_s": float(body.time),
+            "wall_total_s": time.perf_counter() - t0, "cpu_total_s": time.process_time() - cpu0}
 
 
 def _iterative_closing(body: GraspBody, track: _Paths, weight: float, mu: float, R: float, radius: float,
@@ -186,6 +239,7 @@ def _iterative_closing(body: GraspBody, track: _Paths, weight: float, mu: float,
             ok, _res = _equilibrium(body.trace(last=window_n), weight, radius, o)
             if not ok:
                 continue
+            st.increments += 1
             # settled: the closing is over when the grasp holds the weight with the safety factor,
             # else the fingers close by one more increment
             normals = body.finger_vectors(vals, "n")
@@ -216,7 +270,7 @@ class _Lift:
             return False, "the object still rests on the lowered table"
         if creep > o.creep_tol:
             return False, (f"object slides out in the lift check: it still moves down at {creep * 1e3:.3f} mm/s "
-                           f"(numerical time) relative to the fingertips after {o.lift_hold:g} s; COM drop "
+                           f"(pseudo-time) relative to the fingertips after {o.lift_hold:g} s; COM drop "
                            f"{drop * 1e3:.2f} mm, finger {worst + 1} slipped {slip[worst] * 1e3:.2f} mm")
         if drop > o.slip_tol or slip.max() > o.slip_tol:
             return False, (f"object slipped in the lift check: COM dropped {drop * 1e3:.2f} mm relative to the "
@@ -224,7 +278,7 @@ class _Lift:
                            f"{o.slip_tol * 1e3:g} mm)")
         return True, (f"held without the table: COM drop {drop * 1e3:.2f} mm, largest finger slip "
                       f"{slip.max() * 1e3:.3f} mm (tolerance {o.slip_tol * 1e3:g} mm), final creep "
-                      f"{creep * 1e3:.4f} mm/s")
+                      f"{creep * 1e3:.4f} mm/s of pseudo-time")
 
 
 def _lift_check(body: GraspBody, vals: dict, window_n: int, o: ClosingOptions) -> _Lift:
@@ -269,21 +323,41 @@ def _equilibrium(tr: pd.DataFrame, weight: float, radius: float, o: ClosingOptio
 
 # ----------------------------------------------------------------------------- outputs
 
+def trace_axis(trace: pd.DataFrame) -> tuple[pd.Series, str]:
+    """The x-axis of a closing trace and its honest label: pseudo-time on the dynamic path, the
+    number of the static equilibrium on the quasi-static path (which has no time)."""
+    if "time" in trace:
+        return trace["time"], "pseudo-time [s] (dynamic relaxation, inertia scaled by massScale)"
+    return trace["increment"], "static equilibrium no. (quasi-static path: no time)"
+
+
+def equilibrium_position(result: ClosingResult) -> float | None:
+    """Where the threshold state lies on :func:`trace_axis` (None: no equilibrium)."""
+    if not result.equilibrium:
+        return None
+    if "time" in result.trace:
+        return result.equilibrium_time
+    close = result.trace[result.trace.phase == "close"]
+    return float(close["increment"].iloc[-1]) if len(close) else None
+
+
 def plot_force_history(result: ClosingResult, path: Path) -> None:
-    """Finger force norms over time with the thresholds dashed (the paper's Figure 13)."""
+    """Finger force norms along the closing with the thresholds dashed (the paper's Figure 13)."""
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
     tr = result.trace
+    x, label = trace_axis(tr)
     fig, ax = plt.subplots(figsize=(7, 4))
     for f in range(3):
         norm = np.sqrt(sum(tr[out("f", f, ax_)] ** 2 for ax_ in "xyz"))
-        line, = ax.plot(tr.time, norm, label=f"finger {f + 1}")
+        line, = ax.plot(x, norm, marker="." if "time" not in tr else None, label=f"finger {f + 1}")
         ax.axhline(np.hypot(result.thresholds[f], result.tangential[f]), ls="--", color=line.get_color(), lw=1)
-    if result.equilibrium_time is not None:
-        ax.axvline(result.equilibrium_time, color="k", lw=0.8, ls=":", label="equilibrium; lift check after")
-    ax.set_xlabel("numerical time [s] (inertia scaled)")
+    at = equilibrium_position(result)
+    if at is not None:
+        ax.axvline(at, color="k", lw=0.8, ls=":", label="equilibrium; lift check after")
+    ax.set_xlabel(label)
     ax.set_ylabel("contact force norm [N]")
     ax.set_title("Grasp closing: finger forces (dashed: thresholds)")
     ax.grid(alpha=0.3)

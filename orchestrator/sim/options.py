@@ -1,6 +1,8 @@
 """Options of the simulation stages (SI), below the scenario schema.
 
-:class:`ClosingOptions` drives :func:`orchestrator.sim.closing.close_grasp`; the execution side
+:class:`ClosingOptions` drives the closing, on either path: :func:`orchestrator.sim.closing.close_grasp`
+(dynamic relaxation) and :func:`orchestrator.sim.quasistatic.close_quasistatic` (static equilibria
+by Newton), whose numerics are :class:`QuasiStaticOptions`; the execution side
 takes :class:`DriveModel`, :class:`SensorModel`, :class:`DesignSpec`, :class:`CarryPath` and
 :class:`ExecutionOptions`. Field names are those of the scenario file (``simulation.step`` is
 ``ClosingOptions.step``, ``execution.sensor.lag`` is ``SensorModel.lag``); the scenario schema
@@ -15,6 +17,13 @@ from dataclasses import dataclass
 
 #: peak acceleration of a rest-to-rest quintic over a distance d in a time T: QUINTIC_PEAK * d / T^2
 QUINTIC_PEAK = 10.0 / math.sqrt(3.0)
+
+#: The Barrett BH8-280's fingertip closing speed, m/s: the hand closes a finger over its whole range
+#: (inner joint 140 deg, outer joint coupled 1:3) in about 1 s (its top finger speed, 140 deg/s at the
+#: inner joint: orchestrator.kinematics.trajectory.FINGER_VMAX). Through the finger's planar
+#: kinematics (A2 = 70 mm, A3 = 50 mm, Phi3 = 42 deg, orchestrator.kinematics.hand.planar_points) the
+#: tip centre then moves at 0.22-0.30 m/s over the range, 0.26 m/s on average (tests check).
+BH8_FINGERTIP_SPEED = 0.26
 
 
 @dataclass(frozen=True)
@@ -42,6 +51,11 @@ class ClosingOptions:
     lift_hold: float = 0.5           # s, hold after lowering
     slip_tol: float = 2e-3           # m
     creep_tol: float = 2e-5          # m/s, largest sliding speed of the object at the end of the lift hold
+    # The physical closing duration of either path: the largest fingertip advance from the start of
+    # the closing (approach_gap outside the contact) to the threshold state, over this speed. The
+    # dynamic path's own times are pseudo-times (inertia scaled by massScale); the quasi-static path
+    # has no time at all.
+    finger_speed: float = BH8_FINGERTIP_SPEED  # m/s
     # Numerical relaxation: damping that only shapes the transient (the static thresholds do not
     # depend on it; tests check). The paper's gamma is not given; these make the object's rigid
     # motion between the fingers about critically damped with the scaled inertia.
@@ -49,6 +63,30 @@ class ClosingOptions:
     c_t: float = 300.0               # N s / m, tangential stick damping of eq. 10
     fCrit: float = 50.0              # Hz, fingertip motion filter
     cTable: float = 300.0            # N s / m per node, table damping
+
+
+@dataclass(frozen=True)
+class QuasiStaticOptions:
+    """Numerics of the quasi-static closing (:func:`orchestrator.sim.quasistatic.close_quasistatic`, SI).
+
+    The closing logic itself (increments, safety factor, lift drop, slip tolerance) is the dynamic
+    path's, from :class:`ClosingOptions`; these only say how each static equilibrium is solved.
+    """
+
+    force_tol: float = 1e-6          # of the weight: largest node force imbalance of an equilibrium
+    max_iterations: int = 60         # Newton (chord) iterations per load step
+    max_jacobians: int = 4           # Jacobian evaluations per load step
+    fd_step: float = 1e-8            # m, forward-difference step of the Jacobian
+    regularisation: float = 1e-8     # Levenberg term, relative to the stiffness diagonal
+    jacobian_rate: float = 0.6       # refresh a reused Jacobian when |r| falls by less than this factor per iteration
+    max_step: float = 2e-4           # m, largest node displacement per Newton iteration
+    max_bisections: int = 6          # halvings of a load step whose Newton fails
+    max_failures: int = 8            # failed Newton solves per closing before giving up (then the fallback)
+    pattern_margin: float = 2e-5     # m, the nodes of facets closer than this to contact are coupled in the Jacobian
+    touch_advance: float | None = None  # m past the touching point of the first settled state; None: the
+    #                                     dynamic closing's overshoot (its fingertip filter's lag), emulated
+    lift_first_step: float = 1e-6    # m, first lowering of the table in the lift continuation (then x4 per step)
+    fallback: bool = True            # run the dynamic closing when no static equilibrium is found
 
 
 @dataclass(frozen=True)
