@@ -1,10 +1,21 @@
-"""Benchmark the deformable-object closing against mesh size: codegen, gcc, closing-simulation times
-and peak memory, for spheres of 80 mm from about 100 nodes up, or for the paper's objects at the
-paper's resolution (arguments ``sphere cube cylinder``: their Algorithm-1 grasps, as committed in fmus/).
+"""Benchmark the deformable-object closing against mesh size, on both closing paths: codegen, gcc,
+peak memory, and per path (dynamic relaxation in co-simulation; quasi-static Newton on the Model
+Exchange residual) the wall and CPU time of the whole closing stage and its right-hand-side (model)
+evaluations, as ratios in one run. For spheres of 80 mm from about 100 nodes up, or for the paper's
+objects at the paper's resolution (arguments ``sphere cube cylinder``: their Algorithm-1 grasps, as
+committed in fmus/).
 
-Each size runs in a fresh subprocess (peak memory = that process's max RSS, rumoca's codegen
-included). Writes bench/results/closing.md and closing.png (log-log). Ratios are against the
-smallest mesh of the same run. Run: .venv/bin/python bench/closing.py [node counts...]
+Each object runs in a fresh subprocess (peak memory = that process's max RSS, rumoca's codegen
+included): the body FMU is built (timed), then a copy of it whose binary counts its model
+evaluations (every ``compute_derivatives`` of the generated C, whichever interface asks: the RK45
+stages inside the CS doStep, the ME derivative and variable reads) is compiled from the FMU's own
+``sources/`` with its recorded flags, and both closings run on that copy (the counter adds one integer
+increment per 0.2-0.4 ms evaluation). Without counting (``--no-count``) both run on the plain build and
+the dynamic path's evaluations are not known (they happen inside the FMU's RK45).
+
+Writes bench/results/closing.md and closing.png (log-log), or closing_paper.md for the paper's
+objects. Ratios are dynamic / quasi-static within a row, and against the first row for the build.
+Run: .venv/bin/python bench/closing.py [--no-count] [node counts... | sphere cube cylinder]
 """
 
 from __future__ import annotations
@@ -12,10 +23,8 @@ from __future__ import annotations
 import json
 import os
 import platform
-import resource
 import subprocess
 import sys
-import tempfile
 import time
 from pathlib import Path
 
@@ -23,40 +32,119 @@ ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
 CHILD = r"""
-import json, resource, sys, time, tempfile
+import dataclasses, json, os, resource, sys, tempfile, time
 from pathlib import Path
+sys.path.insert(0, sys.argv[3])
+from closing import counting_copy, read_count
 from orchestrator.geometry.meshing import mesh_primitive
 from orchestrator.grasp.liftable import liftable_grasp, paper_grasp
 from orchestrator.sim.body import body_fmu
 from orchestrator.sim.closing import close_grasp
 from orchestrator.sim.options import ClosingOptions
-arg = sys.argv[1]
+from orchestrator.sim.quasistatic import close_quasistatic
+arg, count = sys.argv[1], sys.argv[2] == "1"
 if arg.isdigit():
     mesh = mesh_primitive("sphere", {"diameter": 0.08}, target_nodes=int(arg))
     contacts = liftable_grasp(mesh)
 else:
     mesh, contacts = paper_grasp(arg)
+options = ClosingOptions(end_time=3.0 if arg.isdigit() else 6.0)
+planning = {"rho": 50.0, "mu": 0.5}
+row = {"object": arg if not arg.isdigit() else "sphere", "nodes": len(mesh.nodes), "edges": int(mesh.quality().n_edges)}
 with tempfile.TemporaryDirectory() as tmp:
     fmu = body_fmu(mesh, contacts, out=Path(tmp) / "body.fmu", cache_dir=None)
-    t0 = time.perf_counter()
-    res = close_grasp(fmu, contacts, {}, ClosingOptions(end_time=3.0 if arg.isdigit() else 6.0))
-    t_close = time.perf_counter() - t0
-    sim_time = float(res.trace.time.iloc[-1])
-print(json.dumps({"object": arg if not arg.isdigit() else "sphere", "nodes": len(mesh.nodes), "edges": int(mesh.quality().n_edges), "facets": sum(len(c) for c in fmu.candidates),
-                  "codegen_s": fmu.codegen_s, "gcc_s": fmu.compile_s, "close_s": t_close, "sim_s": sim_time,
-                  "equilibrium": res.equilibrium, "stable": res.stable, "thresholds": res.thresholds.tolist(),
-                  "peak_MiB": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024}))
+    row.update(facets=sum(len(c) for c in fmu.candidates), codegen_s=fmu.codegen_s, gcc_s=fmu.compile_s)
+    if count:
+        t0 = time.perf_counter()
+        fmu = dataclasses.replace(fmu, path=counting_copy(fmu.path, Path(tmp)))
+        row["count_gcc_s"] = time.perf_counter() - t0
+    counter = Path(tmp) / "rhs_count.txt"
+    os.environ["SOFTGRASP_RHS_COUNT_FILE"] = str(counter)
+    for method in ("dynamic", "quasistatic"):
+        counter.write_text("")
+        t0, c0 = time.perf_counter(), time.process_time()
+        if method == "dynamic":
+            res = close_grasp(fmu, contacts, planning, options)
+        else:
+            res = close_quasistatic(fmu, contacts, planning, options, mesh=mesh)
+        wall, cpu = time.perf_counter() - t0, time.process_time() - c0
+        row[method] = {"wall_s": wall, "cpu_s": cpu, "rhs": read_count(counter) if count else None,
+                       "rhs_self": res.stats.get("rhs_evaluations"), "rhs_seconds": res.stats.get("rhs_seconds"),
+                       "method": res.method, "fallback": res.fallback_reason, "equilibrium": res.equilibrium,
+                       "stable": res.stable, "thresholds": res.thresholds.tolist(), "increments": res.increments,
+                       "closing_duration_s": res.closing_duration, "pseudo_time_s": res.stats.get("pseudo_time_s")}
+row["peak_MiB"] = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+print(json.dumps(row))
 """
 
+#: the counter patched into a copy of the generated C (bench only; never in a shipped FMU)
+_DEFINITION = "static void compute_derivatives(ModelInstance* m) {"
+_COUNTER = """static unsigned long long softgrasp_rhs_count = 0;
+static void compute_derivatives_counted(ModelInstance* m);
+static void compute_derivatives(ModelInstance* m) { softgrasp_rhs_count++; compute_derivatives_counted(m); }
+static void compute_derivatives_counted(ModelInstance* m) {"""
+_FREE = "FMI3_Export void fmi3FreeInstance(fmi3Instance instance) {"
+_REPORT = _FREE + """
+    {
+        const char* path = getenv("SOFTGRASP_RHS_COUNT_FILE");
+        FILE* file = path ? fopen(path, "a") : NULL;
+        if (file) { fprintf(file, "%llu\\n", softgrasp_rhs_count); fclose(file); }
+        softgrasp_rhs_count = 0;
+    }"""
 
-def main(sizes: list[str]) -> None:
+
+def counting_copy(fmu_path: Path, tmp: Path) -> Path:
+    """A copy of the FMU ``fmu_path`` whose binary counts its model evaluations and appends the count
+    to the file named by $SOFTGRASP_RHS_COUNT_FILE when an instance is freed; compiled from the FMU's
+    sources/ with the flags of its extra/org.softgrasp/build.json. RuntimeError when the generated C
+    does not have the expected shape (another rumoca version)."""
+    import shutil
+    import zipfile
+
+    root = tmp / "counted"
+    with zipfile.ZipFile(fmu_path) as zf:
+        zf.extractall(root)
+    flags = json.loads((root / "extra" / "org.softgrasp" / "build.json").read_text())["flags"]
+    (src,) = sorted((root / "sources").glob("*.c"))
+    text = src.read_text()
+    if text.count(_DEFINITION) != 1 or text.count(_FREE) != 1:
+        raise RuntimeError(f"{src.name}: not the generated C this counter patches (rumoca 0.9.20)")
+    src.write_text(text.replace(_DEFINITION, _COUNTER).replace(_FREE, _REPORT))
+    (so,) = sorted((root / "binaries").rglob("*.so"))
+    cmd = ["gcc", "-shared", "-fPIC", flags, "-std=c99", "-w", "-o", str(so), str(src), "-lm"]
+    subprocess.run(cmd, check=True, capture_output=True, text=True)
+    out = tmp / "counted.fmu"
+    with zipfile.ZipFile(out, "w", compression=zipfile.ZIP_DEFLATED) as zf:
+        for path in sorted(p for p in root.rglob("*") if p.is_file()):
+            zf.write(path, path.relative_to(root).as_posix())
+    shutil.rmtree(root)
+    return out
+
+
+def read_count(path: Path) -> int:
+    """The model evaluations of every instance freed since the file was emptied."""
+    return sum(int(line) for line in path.read_text().split())
+
+
+def _ratio(a, b) -> str:
+    return f"{a / b:.0f}" if a and b else "-"
+
+
+def _fmt_rhs(v) -> str:
+    return "-" if v is None else f"{v:,}"
+
+
+def main(argv: list[str]) -> None:
+    count = "--no-count" not in argv
+    sizes = [a for a in argv if a != "--no-count"] or ["100", "187", "300", "450"]
     paper = not all(a.isdigit() for a in sizes)
     rows = []
     for n in sizes:
         t0 = time.perf_counter()
-        proc = subprocess.run([sys.executable, "-c", CHILD, str(n)], capture_output=True, text=True, cwd=ROOT, timeout=1800)
+        proc = subprocess.run([sys.executable, "-c", CHILD, str(n), "1" if count else "0", str(ROOT / "bench")],
+                              capture_output=True, text=True, cwd=ROOT, timeout=3600)
         if proc.returncode != 0:
-            print(f"{n} nodes: failed\n{proc.stderr[-1500:]}", flush=True)
+            print(f"{n}: failed\n{proc.stderr[-1500:]}", flush=True)
             continue
         row = json.loads(proc.stdout.strip().splitlines()[-1])
         row["wall_s"] = time.perf_counter() - t0
@@ -66,37 +154,71 @@ def main(sizes: list[str]) -> None:
         return
     base = rows[0]
     cpu = next((l.split(":", 1)[1].strip() for l in open("/proc/cpuinfo") if l.startswith("model name")), platform.processor())
+    load = os.getloadavg()[0]
     what = ("the paper's objects at the paper's resolution with their committed grasps" if paper
             else "Sphere of 80 mm, Algorithm-1 grasp on liftable points")
     lines = ["# Closing benchmark (`bench/closing.py`)", "",
-             f"Machine: {os.cpu_count()} cores, {cpu}; {time.strftime('%Y-%m-%d')}. {what}, paper foam "
-             "(rho 50 kg/m^3, mu 0.5), gcc -O1. Ratios (x) against the first row of this run. "
-             "`sim s` is numerical time (inertia scaled x1000), `close s` the wall time of approach + squeeze + "
-             "settle + lift check; thresholds in N.", "",
-             "| object | nodes | springs | contact facets | codegen s (x) | gcc s (x) | close s (x) | sim s | wall/sim | peak MiB (x) | equilibrium | stable | thresholds |",
-             "|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
+             f"Machine: {os.cpu_count()} cores, {cpu}, shared (load average {load:.1f} at the end); "
+             f"{time.strftime('%Y-%m-%d')}. {what}, paper foam (rho 50 kg/m^3, mu 0.5), gcc -O1, default "
+             "ClosingOptions. The closing stage is the same on both paths: settle, approach, the paper's iterative "
+             "closing to the first equilibrium that holds 2x the weight, lift check.", "",
+             "- **dynamic**: `close_grasp`, dynamic relaxation in co-simulation (the FMU's RK45) with the inertia "
+             "scaled x1000; `pseudo s` is its numerical time, not physical.",
+             "- **quasi-static**: `close_quasistatic`, Newton on the Model Exchange residual; no time.",
+             "- `RHS`: model evaluations (the generated C's `compute_derivatives`), counted in a copy of the FMU "
+             + ("built from its sources with a counter (both paths run on that copy)." if count else
+                "(not counted in this run: `--no-count`; the quasi-static path's own count)."),
+             "- `x`: dynamic / quasi-static in the same row; `us/RHS`: wall time per evaluation (dynamic: the whole "
+             "closing over its evaluations; quasi-static: its time inside the FMU calls over its evaluations).",
+             "- `closing ms`: the physical closing duration of both paths, the largest fingertip advance at the "
+             "BH8's fingertip speed (0.26 m/s).", "",
+             "| object | nodes | springs | contact facets | codegen s (x) | gcc s (x) | peak MiB (x) |",
+             "|---|---|---|---|---|---|---|"]
     for r in rows:
-        lines.append(f"| {r['object']} | {r['nodes']} | {r['edges']} | {r['facets']} | {r['codegen_s']:.1f} ({r['codegen_s']/base['codegen_s']:.1f}) | "
-                     f"{r['gcc_s']:.1f} ({r['gcc_s']/base['gcc_s']:.1f}) | {r['close_s']:.1f} ({r['close_s']/base['close_s']:.1f}) | "
-                     f"{r['sim_s']:.2f} | {r['close_s']/r['sim_s']:.1f} | {r['peak_MiB']:.0f} ({r['peak_MiB']/base['peak_MiB']:.1f}) | "
-                     f"{r['equilibrium']} | {r['stable']} | {' / '.join(f'{x:.3f}' for x in r['thresholds'])} |")
+        lines.append(f"| {r['object']} | {r['nodes']} | {r['edges']} | {r['facets']} | {r['codegen_s']:.1f} "
+                     f"({r['codegen_s'] / base['codegen_s']:.1f}) | {r['gcc_s']:.1f} ({r['gcc_s'] / base['gcc_s']:.1f}) | "
+                     f"{r['peak_MiB']:.0f} ({r['peak_MiB'] / base['peak_MiB']:.1f}) |")
+    lines += ["", "| object | dynamic wall s | quasi-static wall s | wall x | dynamic CPU s | quasi-static CPU s | CPU x | "
+              "dynamic RHS | quasi-static RHS | RHS x | us/RHS dyn / qs | pseudo s | increments dyn / qs | closing ms | "
+              "thresholds dynamic (N) | thresholds quasi-static (N) | largest difference | stable dyn / qs |",
+              "|" + "---|" * 18]
+    for r in rows:
+        d, q = r["dynamic"], r["quasistatic"]
+        diff = max(abs(a / b - 1) for a, b in zip(q["thresholds"], d["thresholds"]) if b) * 100
+        us_d = f"{1e6 * d['wall_s'] / d['rhs']:.0f}" if d["rhs"] else "-"
+        us_q = f"{1e6 * q['rhs_seconds'] / q['rhs_self']:.0f}" if q.get("rhs_self") else "-"
+        qpath = "quasi-static" if q["method"] == "quasistatic" else f"fallback ({q['fallback']})"
+        lines.append(
+            f"| {r['object']} | {d['wall_s']:.1f} | {q['wall_s']:.2f} | {_ratio(d['wall_s'], q['wall_s'])} | "
+            f"{d['cpu_s']:.1f} | {q['cpu_s']:.2f} | {_ratio(d['cpu_s'], q['cpu_s'])} | {_fmt_rhs(d['rhs'])} | "
+            f"{_fmt_rhs(q['rhs'] if q['rhs'] is not None else q['rhs_self'])} | "
+            f"{_ratio(d['rhs'], q['rhs'] or q['rhs_self'])} | {us_d} / {us_q} | {d['pseudo_time_s']:.2f} | "
+            f"{d['increments']} / {q['increments']} | "
+            + " / ".join("-" if x["closing_duration_s"] is None else f"{x['closing_duration_s'] * 1e3:.1f}" for x in (d, q))
+            + f" | {' / '.join(f'{x:.4f}' for x in d['thresholds'])} | {' / '.join(f'{x:.4f}' for x in q['thresholds'])} "
+            f"({qpath}) | {diff:.2f} % | {d['stable']} / {q['stable']} |")
+    if count:
+        lines += ["", "Quasi-static RHS counted in the FMU against its own count: "
+                  + ", ".join(f"{r['object']} {r['quasistatic']['rhs']:,} / {r['quasistatic']['rhs_self']:,}" for r in rows)
+                  + "; gcc of the counting copies: " + ", ".join(f"{r['count_gcc_s']:.0f} s" for r in rows) + "."]
     out = ROOT / "bench" / "results"
     out.mkdir(exist_ok=True)
     (out / ("closing_paper.md" if paper else "closing.md")).write_text("\n".join(lines) + "\n")
+    print("\n".join(lines))
     if paper:
-        print("\n".join(lines))
         return
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
     fig, ax = plt.subplots(figsize=(6, 4))
     n = [r["nodes"] for r in rows]
-    for key, label in (("codegen_s", "codegen"), ("gcc_s", "gcc -O1"), ("close_s", "closing (wall)")):
-        ax.loglog(n, [r[key] for r in rows], "o-", label=label)
+    for values, label in (([r["codegen_s"] for r in rows], "codegen"), ([r["gcc_s"] for r in rows], "gcc -O1"),
+                          ([r["dynamic"]["wall_s"] for r in rows], "closing, dynamic (wall)"),
+                          ([r["quasistatic"]["wall_s"] for r in rows], "closing, quasi-static (wall)")):
+        ax.loglog(n, values, "o-", label=label)
     ax.set_xlabel("nodes"); ax.set_ylabel("seconds"); ax.grid(True, which="both", alpha=0.3); ax.legend()
     fig.tight_layout(); fig.savefig(out / "closing.png", dpi=120)
-    print("\n".join(lines))
 
 
 if __name__ == "__main__":
-    main(sys.argv[1:] or ["100", "187", "300", "450"])
+    main(sys.argv[1:])

@@ -552,7 +552,10 @@ class _StaticBody:
         if self.fixture is not None:
             B = sp.csc_matrix(self.fixture)
             K = sp.bmat([[K, B], [B.T, None]])
-        self._lu = spla.splu(K.tocsc())
+        try:
+            self._lu = spla.splu(K.tocsc())
+        except RuntimeError as exc:   # SuperLU: "Factor is exactly singular"
+            raise NewtonFailure(f"singular Jacobian ({exc})") from None
         self._lu_fix = self.fixture is not None
         self._lu_fresh = True
         self.stats["lu_seconds"] += time.perf_counter() - t1
