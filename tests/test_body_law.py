@@ -131,7 +131,7 @@ def test_grasp_body_and_specimen_give_the_same_stress_at_the_same_strain(fmu_dir
     from orchestrator.fmu.library import functions_text
 
     law = NeoHookean(E=3e5, nu=0.3)
-    spec = compression_specimen("cube", 0.04, 0.04, law=law, target_nodes=20, name="Specimen")
+    spec = compression_specimen("cube", 0.04, 0.04, law=law, target_nodes=40, name="Specimen")
     text = modelgen.compression_test_model(spec)
     pkg = "package SoftGrasp\n" + functions_text() + "\n" + text.replace("within SoftGrasp;\n", "") + "end SoftGrasp;\n"
     path = build_fmu(pkg, "SoftGrasp.Specimen", tmp_path / "Specimen.fmu").fmu
