@@ -28,7 +28,7 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "synth": ("orchestrator.commands.synth", "initial grasp synthesis (Algorithm 1): 3 contacts on a primitive or mesh, with quality metrics"),
     "pregrasp": ("orchestrator.commands.pregrasp", "hand pregrasp (Algorithm 2), arm IK and approach trajectory for 3 contacts"),
     "run": ("orchestrator.commands.run", "the whole pipeline of one scenario YAML (synthesis, pregrasp, arm, closing, lift check) into results/<name>/"),
-    "identify": ("orchestrator.commands.identify", "fit the foam's E and beta to compression tests (CSV/Excel) with the CompressionTest FMU in the loop"),
+    "identify": ("orchestrator.commands.identify", "fit the body law (neo_hookean, yeoh, hyperfoam; AIC) to compression tests (CSV/Excel) and write material.yaml"),
     "execute": ("orchestrator.commands.execute", "emulated execution: force-controlled closing to the planned thresholds, lift, carry, set down; robustness to E, mu, mass"),
     "batch": ("orchestrator.commands.batch", "many scenarios (files, dirs, globs; sweeps) in parallel, resumable, with a summary table"),
 }

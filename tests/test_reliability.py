@@ -356,7 +356,7 @@ def test_identify_failing_while_writing_leaves_nothing(tmp_path, capsys, monkeyp
     monkeypatch.setattr(ident, "plot_fit", broken_plot)
     out = tmp_path / "out"
     code, err, _ = run_cli(["identify", COMPRESSION / "synthetic_cylinder_1.csv", "--columns",
-                            COMPRESSION / "columns.yaml", "--fix", "beta=4", "--out", out], capsys)
+                            COMPRESSION / "columns.yaml", "--law", "neo_hookean", "--out", out], capsys)
     assert_one_line_error(code, err, "no space left")
     assert not out.exists() and not list(tmp_path.glob(".*"))
 
@@ -596,7 +596,7 @@ def _command(kind: str, path: str, work: Path):
         return ["run", work / "s.yaml", "--out", path, "--quiet"], [work / p / "cube"]
     if kind == "identify":
         return (["identify", COMPRESSION / "synthetic_cylinder_1.csv", "--columns", COMPRESSION / "columns.yaml",
-                 "--fix", "beta=4", "--out", path], [work / p])
+                 "--law", "neo_hookean", "--out", path], [work / p])
     if kind == "pregrasp":
         return ["pregrasp", "--points=40,0,0;-20,34.64,0;-20,-34.64,0", "--out", path], [work / p]
     if kind == "execute":

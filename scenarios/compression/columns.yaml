@@ -5,6 +5,6 @@ columns:
   time: {column: "Time (s)", unit: s}
   displacement: {column: "Crosshead (mm)", unit: mm}
   force: {column: "Load (N)", unit: N}
-  # lateral: {column: "Diameter change (mm)", unit: mm}   # optional: a length = change of the diameter
+  # lateral: {column: "Diameter change (mm)", unit: mm}   # optional (then nu is fitted); recognised by name here
 # files:                                                  # optional per-specimen geometry
 #   synthetic_cylinder_2.csv: {height_mm: 29.8}
