@@ -144,7 +144,7 @@ class BondedModel:
     platens = "bonded"
 
     def __init__(self, tests: Sequence[CompressionTest], mesh_nodes: int = MESH_NODES):
-        from ..model.modelgen import compression_specimen
+        from ..fmu.library import compression_specimen
         from ..model.tet_network import TetNetwork
 
         self.mesh_nodes = mesh_nodes
