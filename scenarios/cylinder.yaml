@@ -1,6 +1,6 @@
 # The paper's foam cylinder (70 mm diameter, 140 mm long, lying along x; 226 nodes). Runs in about
 # 80 s on the 2-core development machine (closing 71 s, reusing the committed fmus/GraspBodyCylinder.fmu):
-# thresholds 0.794 / 1.280 / 0.561 N, held in the lift check.
+# thresholds 0.799 / 1.289 / 0.581 N (dynamic path), held in the lift check.
 name: cylinder
 description: paper cylinder, paper foam (E = 4.928 MPa, nu = 0.39), density 50 kg/m^3 (not in the paper)
 object:
