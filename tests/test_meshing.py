@@ -48,8 +48,14 @@ def paper_meshes() -> dict[str, TetMesh]:
 
 
 @pytest.fixture(scope="module")
-def peanut() -> TetMesh:
-    return mesh_file(PEANUT)
+def peanut_and_info() -> tuple[TetMesh, dict]:
+    info: dict = {}
+    return mesh_file(PEANUT, info=info), info
+
+
+@pytest.fixture(scope="module")
+def peanut(peanut_and_info) -> TetMesh:
+    return peanut_and_info[0]
 
 
 def all_meshes(paper_meshes, peanut):
@@ -117,9 +123,14 @@ def test_volume_vs_exact(paper_meshes):
     assert abs(fine.volume_error) < 0.03
 
 
-def test_peanut_volume(peanut):
+def test_peanut_volume(peanut_and_info):
+    """A user surface's mesh has the surface's volume (its surface nodes on the input, then offset
+    together along their normals, geometry/tetra.py); inscribed it would be a few % short."""
+    peanut, info = peanut_and_info
     assert peanut.exact_volume is not None
-    assert -0.07 < peanut.quality().volume_error < 0.0
+    assert abs(peanut.quality().volume_error) < 1e-3
+    assert -0.07 < info["inscribed_volume_error"] < 0.0
+    assert info["repairs"] == []  # a clean surface: nothing repaired
 
 
 def test_object_frame(paper_meshes, peanut):
@@ -244,7 +255,7 @@ def test_npz_round_trip(tmp_path, paper_meshes):
 
 @pytest.mark.parametrize("filename,phrase", [
     ("does_not_exist.stl", "not found"),
-    ("open_box.stl", "not watertight"),
+    ("open_box.stl", "surface is open: a hole of 4 edges"),
     ("garbage.stl", "cannot parse"),
     ("empty.obj", "cannot parse"),
     ("two_bodies.stl", "2 separate bodies"),
@@ -259,9 +270,11 @@ def test_bad_files_rejected(filename, phrase):
     assert isinstance(info.value, InputError)
 
 
-def test_wrong_scale_rejected():
-    with pytest.raises(MeshError, match="wrong scale"):
-        mesh_file(PEANUT, scale=1.0)  # mm file read as metres: 120 m long
+def test_wrong_scale_warns():
+    from orchestrator.geometry.meshing import MeshWarning
+
+    with pytest.warns(MeshWarning, match="are the file's units right"):
+        mesh_file(PEANUT, scale=1.0, target_nodes=120)  # mm file read as metres: 120 m long
 
 
 def test_other_formats():
@@ -384,13 +397,17 @@ def test_report_cli(capsys):
     out = capsys.readouterr().out
     assert "cube-80mm" in out and "edges (springs)" in out
     assert _main([str(DATA / "open_box.stl")]) == 2
-    assert "not watertight" in capsys.readouterr().out
+    assert "surface is open: a hole of 4 edges" in capsys.readouterr().out
 
 
 def test_coarse_input_surface_and_timeout():
-    m = mesh_file(DATA / "tetra.stl", target_nodes=60)  # 4 triangles: subdivided before gmsh
+    info: dict = {}
+    m = mesh_file(DATA / "tetra.stl", target_nodes=60, info=info)  # 4 triangles: gmsh looped on it
     assert abs(len(m.nodes) - 60) <= 9
-    assert m.volume() == pytest.approx(30e-3**3 / 6, rel=1e-9)  # flat faces: meshed exactly
-    with pytest.raises(MeshError, match="did not finish remeshing within") as info:
-        mesh_file(PEANUT, timeout=0.01)  # gmsh runs in a child process, stopped at the timeout
+    # fTetWild cuts the corners a little (inscribed: -2 %); the common offset of the surface brings
+    # the volume back within 0.1 % (its moves are limited so that no tet degrades)
+    assert -0.05 < info["inscribed_volume_error"] < 0
+    assert m.volume() == pytest.approx(30e-3**3 / 6, rel=1e-3)
+    with pytest.raises(MeshError, match="fTetWild did not finish within") as info:
+        mesh_file(PEANUT, timeout=0.01)  # fTetWild runs in a child process, stopped at the timeout
     assert str(PEANUT) in str(info.value)

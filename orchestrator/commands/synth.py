@@ -36,6 +36,8 @@ def add_arguments(parser) -> None:
     parser.add_argument("--size", type=float, nargs=3, metavar="MM", help="box x y z, mm")
     parser.add_argument("--axis", choices=["x", "y", "z"], default="x", help="cylinder axis (default x)")
     parser.add_argument("--scale", type=float, default=1e-3, help="metres per mesh-file unit (default 1e-3: mm)")
+    parser.add_argument("--union", action="store_true", help="mesh a --mesh file of several bodies (e.g. a convex "
+                        "decomposition) as their boolean union (default: such a file is refused)")
     parser.add_argument("--nodes", type=int, help="mesh node count (default: the paper's 182/162/226) or, with "
                         "--points-from surface, surface points (default 2000)")
     parser.add_argument("--points-from", choices=["mesh", "surface"], default="mesh",
@@ -105,6 +107,8 @@ def _object_points(args) -> ObjectPoints:
     """The object's surface point set, normals and COM (SI), from orchestrator.geometry.meshing or trimesh."""
     if args.nodes is not None and args.nodes < 3:
         raise InputError(f"need at least 3, got {args.nodes}", field="--nodes")
+    if args.union and not args.mesh:
+        raise InputError("applies to a --mesh file only", field="--union")
     most = MAX_MESH_NODES if args.points_from == "mesh" else MAX_SURFACE_POINTS
     if args.nodes is not None and args.nodes > most:
         raise InputError(f"at most {most:,} with --points-from {args.points_from}, got {args.nodes:,}", field="--nodes")
@@ -112,7 +116,7 @@ def _object_points(args) -> ObjectPoints:
         from ..geometry import meshing
 
         if args.mesh:
-            mesh = meshing.mesh_file(args.mesh, scale=args.scale, target_nodes=args.nodes)
+            mesh = meshing.mesh_file(args.mesh, scale=args.scale, target_nodes=args.nodes, union=args.union)
         else:
             shape, dims = _dims_m(args)
             mesh = meshing.mesh_primitive(shape, dims, target_nodes=args.nodes)
@@ -124,7 +128,7 @@ def _object_points(args) -> ObjectPoints:
     if args.mesh:
         from ..geometry.meshing import load_surface
 
-        surf = load_surface(args.mesh, scale=args.scale)
+        surf = load_surface(args.mesh, scale=args.scale, union=args.union)
         label = Path(args.mesh).stem
     else:
         shape, dims = _dims_m(args)

@@ -39,7 +39,6 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import InputError
-from ..files import scratch
 from .quality import (
     MIN_DIHEDRAL_DEG,
     TET_EDGES,
@@ -78,13 +77,11 @@ NODE_COUNT_TOLERANCE = 0.15
 #: The size search stops as soon as the count is within this relative error.
 _SEARCH_TOLERANCE = 0.03
 _SEARCH_MAX_RUNS = 16
-#: Objects bigger than this (m) are almost certainly given in mm by mistake.
+#: Primitives bigger than this (m) are almost certainly given in mm by mistake.
 _MAX_OBJECT_SIZE = 2.0
 _MIN_OBJECT_SIZE = 1e-3
-#: Seconds a surface file's remeshing may take before its gmsh process is stopped.
-FILE_MESH_TIMEOUT = 120.0
-#: Input surfaces with fewer triangles are subdivided (midpoints) before gmsh reparametrises them.
-_MIN_INPUT_FACES = 200
+#: Seconds a surface file's tetrahedralisation (fTetWild's size search) may take before its process is stopped.
+FILE_MESH_TIMEOUT = 300.0
 #: Relative volume error beyond which a MeshWarning says the mesh is too coarse for the shape.
 COARSE_VOLUME_ERROR = 0.10
 #: Quantum of the content hash (m).
@@ -520,30 +517,42 @@ def _mesh_at_size(build, h, where, name, exact):
     return TetMesh.from_tets(nodes, mesh.tets, name=name, exact_volume=exact)
 
 
-def _resolve_size(build, volume, where, name, exact, target_nodes, edge_length, default_nodes) -> TetMesh:
+def _check_size_request(volume, where, target_nodes, edge_length, default_nodes) -> tuple[int | None, float | None]:
+    """Validate a resolution request: (target node count, None) or (None, edge length in m)."""
     if target_nodes is not None and edge_length is not None:
         raise MeshError("give target_nodes or edge_length, not both", source=where)
     if edge_length is not None:
-        h = float(edge_length)
+        try:
+            h = float(edge_length)
+        except (TypeError, ValueError):
+            raise MeshError(f"edge_length must be a number of metres, got {edge_length!r}", source=where,
+                            field="edge_length") from None
         if not (math.isfinite(h) and h > 0):
             raise MeshError(f"edge_length must be positive (m), got {edge_length!r}", source=where, field="edge_length")
-        size = volume ** (1 / 3)
-        if h > size:
-            raise MeshError(f"edge_length {h:.4g} m is larger than the object (~{size:.3g} m)", source=where,
-                            field="edge_length")
-        if (size / h) ** 3 > 2e5:
-            raise MeshError(f"edge_length {h:.4g} m would make about {int((size / h) ** 3)} nodes; "
-                            "that is far too many for a Modelica model", source=where, field="edge_length")
-        mesh = _mesh_at_size(build, h, where, name, exact)
-        _warn_if_coarse(mesh)
-        return mesh
+        if volume is not None:
+            size = volume ** (1 / 3)
+            if h > size:
+                raise MeshError(f"edge_length {h:.4g} m is larger than the object (~{size:.3g} m)", source=where,
+                                field="edge_length")
+            if (size / h) ** 3 > 2e5:
+                raise MeshError(f"edge_length {h:.4g} m would make about {int((size / h) ** 3)} nodes; "
+                                "that is far too many for a Modelica model", source=where, field="edge_length")
+        return None, h
     target = default_nodes if target_nodes is None else target_nodes
     if isinstance(target, bool) or not isinstance(target, (int, np.integer)) or target < 8:
         raise MeshError(f"target_nodes must be an integer >= 8, got {target!r}", source=where, field="target_nodes")
     if target > 20000:
         raise MeshError(f"target_nodes {target} is far too many for a Modelica model", source=where,
                         field="target_nodes")
-    target = int(target)
+    return int(target), None
+
+
+def _resolve_size(build, volume, where, name, exact, target_nodes, edge_length, default_nodes) -> TetMesh:
+    target, h = _check_size_request(volume, where, target_nodes, edge_length, default_nodes)
+    if h is not None:
+        mesh = _mesh_at_size(build, h, where, name, exact)
+        _warn_if_coarse(mesh)
+        return mesh
     h = (2.0 * volume / target) ** (1 / 3)
     too_fine = too_coarse = None  # largest h with too many nodes, smallest h with too few
     best: tuple[float, TetMesh] | None = None
@@ -713,211 +722,66 @@ def exact_volume(shape: str, dims_m: dict) -> float:
 # --------------------------------------------------------------------------------------------------
 
 
-def load_surface(path, *, scale: float = 1e-3):
-    """Read a closed triangle surface with trimesh, scale it to metres, check it and orient it outward.
+def load_surface(path, *, scale: float = 1e-3, union: bool = False):
+    """Read a triangle surface, repair it and scale it to metres (``geometry.surfaces.load_surface``).
 
-    Returns a ``trimesh.Trimesh`` in metres (file frame, not re-centred). Raises ``MeshError`` naming
-    the file if it is missing, unreadable, empty, not watertight, in several bodies or of absurd size.
+    Returns a watertight, outward ``trimesh.Trimesh`` of one body in metres (file frame, not
+    re-centred). Raises ``MeshError`` naming the file if it is missing, unreadable, empty, or has a
+    defect that cannot be repaired safely (a large hole, a non-manifold edge, several bodies without
+    ``union``); a ``MeshWarning`` when the size after scaling suggests wrong units.
     """
-    import trimesh
+    from . import surfaces
+
+    return surfaces.load_surface(path, scale=scale, union=union).mesh
+
+
+def mesh_file(path, *, scale: float = 1e-3, target_nodes: int | None = None, edge_length: float | None = None,
+              timeout: float | None = None, union: bool = False, info: dict | None = None) -> TetMesh:
+    """Tetrahedral mesh of the closed surface in ``path`` (STL, OBJ, PLY, ... read by trimesh).
+
+    ``scale`` is metres per file unit (default 1e-3: the file is in mm). The surface is repaired
+    (``geometry.surfaces``: seams merged, small holes closed, winding fixed; unrepairable defects
+    refused with their position), with ``union=True`` a file of several bodies becomes their union,
+    a dense surface is decimated to suit the resolution, and fTetWild fills it with tetrahedra
+    (``geometry.tetra``) at ``target_nodes`` (default 200, met within 15 %) or at ``edge_length``
+    (m). The surface nodes lie on the input surface, offset together so the mesh has the surface's
+    volume. Frame: the file's axes (z up), translated so the centre of mass is at the origin.
+    ``exact_volume`` is the repaired surface's volume. Deterministic (bit-identical, ``content_hash``).
+
+    fTetWild runs in a child process stopped after ``timeout`` seconds (default ``FILE_MESH_TIMEOUT``).
+    ``info``, if given, receives ``repairs`` (one sentence per repair or decimation) and the size
+    search's record (``tetra.tetrahedralize``: ``runs``, ``edge_length``, ``inscribed_volume_error``...).
+    """
+    from . import surfaces, tetra
 
     src = str(path)
-    p = Path(path)
-    try:
-        s = float(scale)
-    except (TypeError, ValueError):
-        raise MeshError(f"scale must be a number (metres per file unit), got {scale!r}", source=src,
-                        field="scale") from None
-    if not (math.isfinite(s) and s > 0):
-        raise MeshError(f"scale must be positive (metres per file unit), got {scale!r}", source=src, field="scale")
-    if not p.exists():
-        raise MeshError("mesh file not found", source=src)
-    if not p.is_file():
-        raise MeshError("not a regular file", source=src)
-    ext = p.suffix.lower().lstrip(".")
-    formats = set(trimesh.available_formats())
-    if ext not in formats:
-        raise MeshError(f"unsupported mesh format {p.suffix or '(no extension)'!r}; use STL, OBJ or PLY", source=src)
-    if ext == "stl":
-        _check_stl(p, src)
-    try:
-        # trimesh's normals of degenerate faces divide by zero: those faces are refused below, quietly
-        with np.errstate(all="ignore"), warnings.catch_warnings():
-            warnings.simplefilter("ignore", RuntimeWarning)
-            loaded = trimesh.load(str(p), force="mesh", process=True)
-    except ImportError:  # trimesh falls back on optional text decoders for files it cannot read
-        raise MeshError(f"cannot parse as {ext.upper()}: not a valid {ext.upper()} file", source=src) from None
-    except Exception as exc:  # trimesh raises many types on garbage input
-        raise MeshError(f"cannot parse as {ext.upper()} ({type(exc).__name__}: {' '.join(str(exc).split())})",
-                        source=src) from None
-    if not isinstance(loaded, trimesh.Trimesh) or len(loaded.faces) == 0:
-        raise MeshError(f"cannot parse as {ext.upper()}: no triangles found", source=src)
-    # geometry only: vertices merged by position (not split at texture seams), degenerate and
-    # duplicate faces removed
-    with np.errstate(all="ignore"), warnings.catch_warnings():
-        warnings.simplefilter("ignore", RuntimeWarning)
-        surf = trimesh.Trimesh(np.asarray(loaded.vertices, dtype=np.float64), np.asarray(loaded.faces),
-                               process=True, validate=True)
-    if len(surf.faces) == 0:
-        raise MeshError(f"cannot parse as {ext.upper()}: only degenerate triangles", source=src)
-    if not np.all(np.isfinite(surf.vertices)):
-        raise MeshError("vertices with NaN or infinite coordinates", source=src)
-    surf.remove_unreferenced_vertices()
-    if not surf.is_watertight:
-        e = np.sort(surf.edges, axis=1)
-        _, counts = np.unique(e, axis=0, return_counts=True)
-        raise MeshError(f"surface is not watertight: {int(np.sum(counts == 1))} open edge(s), "
-                        f"{int(np.sum(counts > 2))} non-manifold edge(s); close it before meshing", source=src)
-    if not surf.is_winding_consistent:
-        trimesh.repair.fix_winding(surf)
-        if not surf.is_winding_consistent:
-            raise MeshError("surface faces cannot be oriented consistently (non-orientable?)", source=src)
-    bodies = surf.body_count
-    if bodies != 1:
-        raise MeshError(f"surface has {bodies} separate bodies; give one closed object per file", source=src)
-    if surf.volume < 0:
-        surf.invert()
-    surf.apply_scale(s)
-    extent = float(np.ptp(surf.vertices, axis=0).max())
-    if extent > _MAX_OBJECT_SIZE or extent < _MIN_OBJECT_SIZE:
-        raise MeshError(f"object is {extent:.4g} m across after scaling by {s:g} m per file unit; "
-                        f"wrong scale? (file units are taken as mm by default, scale=1e-3)", source=src,
-                        field="scale")
-    if surf.volume <= 0:
-        raise MeshError("surface encloses no volume", source=src)
-    return surf
-
-
-def _check_stl(p: Path, src: str) -> None:
-    """Refuse a file that is neither a binary STL (80-byte header, uint32 count N, then 50 x N bytes;
-    trailing bytes are tolerated) nor an ASCII one (``solid`` ... ``facet``), before trimesh guesses at it."""
-    size = p.stat().st_size
-    with open(p, "rb") as f:
-        head = f.read(84)
-        rest = f.read(4096) if size > 84 else b""
-    if len(head) == 84:
-        n = int.from_bytes(head[80:84], "little")
-        if n > 0 and size >= 84 + 50 * n:
-            return
-    text = head + rest
-    if text.lstrip().lower().startswith(b"solid") and b"facet" in text.lower():
-        return
-    if len(head) < 84:
-        raise MeshError(f"cannot parse as STL: not a valid STL file: {size} bytes is too short for a binary STL and it is not ASCII "
-                        "STL ('solid ... facet ...')", source=src)
-    n = int.from_bytes(head[80:84], "little")
-    raise MeshError(f"cannot parse as STL: not a valid STL file: as binary STL its header declares {n} triangles "
-                    f"({84 + 50 * n} bytes) but the file has {size} bytes, and it is not ASCII STL "
-                    "('solid ... facet ...')", source=src)
-
-
-def mesh_file(path, *, scale: float = 1e-3, target_nodes: int | None = None,
-              edge_length: float | None = None, timeout: float | None = None) -> TetMesh:
-    """Tetrahedral mesh of the closed surface in ``path`` (STL, OBJ, PLY, ... through trimesh).
-
-    ``scale`` is metres per file unit (default 1e-3: the file is in mm). The surface is remeshed by
-    gmsh (classified at 40 deg feature angle, reparametrised) at the size that gives ``target_nodes``
-    (default 200) or at ``edge_length`` (m). Frame: the file's axes (z up), translated so the centre
-    of mass is at the origin. ``exact_volume`` is the input surface's volume.
-
-    gmsh runs in a child process stopped after ``timeout`` seconds (default ``FILE_MESH_TIMEOUT``):
-    on surfaces it cannot reparametrise it may loop or crash, and that must not take the caller down.
-    """
-    surf = load_surface(path, scale=scale)
-    # gmsh's reparametrisation can loop on very coarse surfaces (a 4-triangle tetrahedron does):
-    # midpoint subdivision adds triangles without changing the geometry
-    while len(surf.faces) < _MIN_INPUT_FACES:
-        surf = surf.subdivide()
-    request = {
-        "vertices": np.asarray(surf.vertices, dtype=np.float64),
-        "faces": np.asarray(surf.faces, dtype=np.int64),
-        "volume": float(surf.volume),
-        "src": str(path),
-        "name": Path(path).stem,
-        "target_nodes": target_nodes,
-        "edge_length": edge_length,
-    }
+    name = Path(path).stem
+    target, h = _check_size_request(None, src, target_nodes, edge_length, DEFAULT_FILE_NODES)
+    surf, repairs = surfaces.load_surface(path, scale=scale, union=union)
+    exact = float(surf.volume)
+    if h is not None:
+        _check_size_request(exact, src, None, h, None)  # larger than the object, far too many nodes
+        budget = max(8, int(1.6 * exact / h**3 + float(surf.area) / h**2))
+    else:
+        budget = target
+    surf, note = surfaces.decimate(surf, budget, source=src)
+    if note:
+        repairs.append(note)
+    record: dict = {}
     limit = FILE_MESH_TIMEOUT if timeout is None else float(timeout)
-    return _run_isolated(request, limit)
-
-
-def _mesh_surface(req: dict) -> TetMesh:
-    """Remesh a checked surface (metres) in this process; the work of mesh_file's child process."""
-    vertices, faces, src = req["vertices"], req["faces"], req["src"]
-
-    def build(gmsh):
-        s = gmsh.model.addDiscreteEntity(2)
-        gmsh.model.mesh.addNodes(2, s, list(range(1, len(vertices) + 1)), vertices.ravel().tolist())
-        gmsh.model.mesh.addElementsByType(s, 2, [], (faces + 1).ravel().tolist())
-        try:
-            gmsh.model.mesh.classifySurfaces(math.radians(40.0), True, True, math.pi)
-            gmsh.model.mesh.createGeometry()
-        except Exception as exc:
-            raise _GeometryError(f"gmsh cannot reparametrise the surface: {exc}", source=src) from None
-        loop = gmsh.model.geo.addSurfaceLoop([t for _, t in gmsh.model.getEntities(2)])
-        gmsh.model.geo.addVolume([loop])
-        gmsh.model.geo.synchronize()
-
-    return _resolve_size(build, req["volume"], src, req["name"], req["volume"], req["target_nodes"],
-                         req["edge_length"], DEFAULT_FILE_NODES)
-
-
-def _run_isolated(request: dict, timeout: float) -> TetMesh:
-    import pickle
-    import subprocess
-    import sys
-
-    from ..processes import die_with_parent
-
-    src = request["src"]
-    root = str(Path(__file__).resolve().parents[1])
-    env = dict(os.environ)
-    env["PYTHONPATH"] = root + (os.pathsep + env["PYTHONPATH"] if env.get("PYTHONPATH") else "")
-    with scratch("mesh") as tmp:
-        inp, out = Path(tmp) / "request.pkl", Path(tmp) / "result.pkl"
-        with open(inp, "wb") as f:
-            pickle.dump(request, f)
-        cmd = [sys.executable, "-c", "import sys; from orchestrator.geometry.meshing import _worker; _worker(*sys.argv[1:])",
-               str(inp), str(out)]
-        try:
-            proc = subprocess.run(cmd, env=env, cwd=root, capture_output=True, text=True, timeout=timeout,
-                                  preexec_fn=die_with_parent)
-        except subprocess.TimeoutExpired:
-            raise MeshError(f"gmsh did not finish remeshing within {timeout:g} s (it can loop on surfaces it "
-                            "cannot reparametrise); smooth or simplify the surface, or give a larger timeout",
-                            source=src) from None
-        if not out.exists():
-            tail = " | ".join((proc.stderr or "").strip().splitlines()[-3:])
-            raise MeshError(f"the meshing process failed (exit code {proc.returncode}): {tail}", source=src)
-        with open(out, "rb") as f:
-            result = pickle.load(f)
-    for message in result["warnings"]:
-        warnings.warn(message, MeshWarning, stacklevel=3)
-    if result["error"] is not None:
-        detail, source, fld = result["error"]
-        raise MeshError(detail, source=source, field=fld)
-    return TetMesh(result["nodes"], result["tets"], result["faces"], name=result["name"],
-                   exact_volume=result["exact_volume"])
-
-
-def _worker(request_path: str, result_path: str) -> None:
-    """Child-process entry of mesh_file: read the request, mesh, write the result (arrays or error)."""
-    import pickle
-
-    with open(request_path, "rb") as f:
-        request = pickle.load(f)
-    result: dict = {"error": None}
-    with warnings.catch_warnings(record=True) as caught:
-        warnings.simplefilter("always", MeshWarning)
-        try:
-            mesh = _mesh_surface(request)
-            result.update(nodes=np.array(mesh.nodes), tets=np.array(mesh.tets), faces=np.array(mesh.surface_faces),
-                          name=mesh.name, exact_volume=mesh.exact_volume)
-        except MeshError as exc:
-            result["error"] = (exc.message, exc.source, exc.field)
-    result["warnings"] = [str(w.message) for w in caught if issubclass(w.category, MeshWarning)]
-    with open(result_path, "wb") as f:
-        pickle.dump(result, f)
+    nodes, tets = tetra.tetrahedralize(surf.vertices, surf.faces, target_nodes=target, edge_length=h, timeout=limit,
+                                       source=src, info=record)
+    mesh = TetMesh.from_tets(nodes, tets, name=name, exact_volume=exact, canonical=False)
+    # object frame: centre of mass at the origin
+    mesh = TetMesh.from_tets(mesh.nodes - mesh.center_of_mass(), mesh.tets, name=name, exact_volume=exact)
+    inscribed = record.get("inscribed_volume_error")
+    if inscribed is not None and inscribed < -COARSE_VOLUME_ERROR:
+        warnings.warn(f"{name}: the {len(mesh.nodes)}-node mesh is too coarse for this shape: with its surface nodes "
+                      f"on the input surface it has {inscribed:+.1%} volume (the surface was offset to give it the "
+                      "volume, but its shape is poor); ask for more nodes", MeshWarning, stacklevel=2)
+    if info is not None:
+        info.update(record, repairs=list(repairs))
+    return mesh
 
 
 # --------------------------------------------------------------------------------------------------

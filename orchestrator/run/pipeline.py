@@ -100,7 +100,7 @@ def prepare_object(run: RunOptions | Scenario) -> ObjectModel:
             mesh = mesh_primitive(o.shape, dict(o.dims), target_nodes=o.nodes)
             label = mesh.name or o.shape
         else:
-            mesh = mesh_file(o.mesh_file, scale=o.mesh_scale, target_nodes=o.nodes)
+            mesh = mesh_file(o.mesh_file, scale=o.mesh_scale, target_nodes=o.nodes, union=o.union)
             label = o.mesh_file.name
     except MeshError as exc:
         raise run.error(str(exc), "object.mesh" if o.mesh_file else "object") from None

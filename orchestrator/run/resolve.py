@@ -27,7 +27,7 @@ MM = 1e-3
 @dataclass(frozen=True)
 class ObjectOptions:
     """What to mesh and where it is: a primitive (``shape``, ``dims`` in m; cylinder ``axis``) or a
-    surface file (``mesh_file``, ``mesh_scale`` m per file unit); target ``nodes``; poses in the
+    surface file (``mesh_file``, ``mesh_scale`` m per file unit, ``union`` of its bodies); target ``nodes``; poses in the
     user's units as the robot controller takes them (mm, ZYZ deg); density kg/m^3."""
 
     shape: str | None
@@ -41,6 +41,7 @@ class ObjectOptions:
     base_pose_zyz_deg: tuple
     density: float
     table_z_mm: float | None
+    union: bool = False
 
 
 @dataclass(frozen=True)
@@ -170,7 +171,7 @@ def resolve(scn: Scenario) -> RunOptions:
         dims["axis"] = o.axis
     obj = ObjectOptions(o.shape, dims, None if o.mesh is None else scn.resolve(o.mesh), o.mesh_scale, o.nodes,
                         tuple(o.pose.xyz_mm), tuple(o.pose.zyz_deg), tuple(scn.arm.base_pose.xyz_mm),
-                        tuple(scn.arm.base_pose.zyz_deg), o.density, scn.table.z)
+                        tuple(scn.arm.base_pose.zyz_deg), o.density, scn.table.z, union=o.union)
     syn = SynthesisOptions(s.q1_max, s.criterion, s.weights.model_dump(), _radians(c.max_normal_tilt),
                            _mm(c.above_table), _radians(c.max_normal_deviation), _mm(c.max_side), c.min_holding,
                            c.hand_reach, scn.material.mu)

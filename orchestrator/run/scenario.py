@@ -171,6 +171,8 @@ class ObjectSpec(_Strict):
     mesh: Optional[str] = Field(None, description="closed surface file (STL, OBJ, PLY...), path relative to the scenario file")
     mesh_scale: float = Field(1e-3, description="metres per mesh-file unit (1e-3: the file is in mm)", gt=0, le=10,
                               json_schema_extra={"unit": "m/unit"})
+    union: bool = Field(False, description="mesh a `mesh` file of several bodies (e.g. a convex decomposition) as "
+                        "their boolean union, which must be one body (default false: such a file is refused)")
     nodes: Optional[int] = Field(None, description="mesh resolution: target node count of the tetrahedral mesh "
                                  "(default: the paper's 182/162/226 for sphere/cube/cylinder, 200 otherwise)", ge=20, le=2000)
     pose: Pose = Field(Pose(xyz_mm=(700.0, 0.0, 40.0)), description="object frame WobjO (centre of mass, z up) in "
@@ -182,6 +184,8 @@ class ObjectSpec(_Strict):
     def _one_geometry(self):
         if (self.shape is None) == (self.mesh is None):
             raise ValueError("give either `shape` (with `dimensions`) or `mesh`, not both or neither")
+        if self.union and self.mesh is None:
+            raise ValueError("`union` applies to a `mesh` file only")
         if self.shape is not None:
             names, what = _SHAPE_DIMS[self.shape]
             given = {k for k, v in (self.dimensions.model_dump() if self.dimensions else {}).items() if v is not None}
