@@ -16,13 +16,13 @@ whose text names the defect and where it is. Bounds, and why:
 - volume within 3 % of the repaired surface's (mesh_file matches the volume of the surface it
   meshes; the decimated scan may differ from its dense input by its decimation's -0.05..-0.4 %);
 - node count within 15 % of the target (the API's promise; the search usually ends within 8 %).
-About 1 min on 2 cores without the slow test (each mesh is one fTetWild process of 1-4 runs of
-about 1 s); the slow test builds two body FMUs (about 2 min each, cached under .cache/fmus/).
+About 75 s on 2 cores (each mesh is one fTetWild process of 1-4 runs of about 1 s). Not here yet:
+issue 14's "two of them through `softgrasp run` to a stable lift check": the light (3-13 g) bodies
+of this set reach no static equilibrium in the closing (issue 14, item 3, sim/closing.py).
 """
 
 from __future__ import annotations
 
-import json
 import os
 import subprocess
 import sys

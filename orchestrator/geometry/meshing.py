@@ -2,8 +2,9 @@
 
 The deformable object is a mass-spring network on a tetrahedral mesh: lumped masses on the nodes,
 springs on the edges of the tetrahedra. This module makes those meshes, of the paper's primitives
-(sphere, cube, cylinder; also a box) or of a closed user surface (STL, OBJ, PLY, ... read by trimesh),
-with the gmsh mesher (PyPI wheel, imported only when meshing). The resolution is chosen by a target
+(sphere, cube, cylinder; also a box), with the gmsh mesher (PyPI wheel, imported only when meshing),
+or of a closed user surface (STL, OBJ, PLY, ... read by trimesh, repaired by ``geometry.surfaces``,
+filled with tetrahedra by fTetWild in ``geometry.tetra``: gmsh's reparametrisation fails on scans). The resolution is chosen by a target
 node count (the mesh size is searched until the count is within a few % of the request) or by a mesh
 edge length.
 
@@ -19,8 +20,8 @@ Conventions of every mesh this module returns:
   cached by it).
 
 A TetMesh is the rest (undeformed) configuration; its constructor refuses zero/negative-volume and
-sliver tets. User surfaces are remeshed in a child process with a timeout (``mesh_file``), because
-gmsh can loop or crash on surfaces it cannot reparametrise; primitives are meshed in-process.
+sliver tets. User surfaces are tetrahedralised in a child process with a timeout (``mesh_file``,
+``tetra.tetrahedralize``: it also makes fTetWild deterministic); primitives are meshed in-process.
 
 Size matters: each node is 3 second-order ODEs and each edge a spring in the generated Modelica
 model, so ask for as few nodes as the task needs; ``MeshQuality.n_edges`` is the spring count.
