@@ -155,7 +155,7 @@ def synthesize_grasp(run: RunOptions | Scenario, obj: ObjectModel) -> Grasp:
         from ..kinematics.hand_pregrasp import reach_predicate
 
         reach = reach_predicate(pts, nrm, tip_radius=run.fingertip_radius, object_points=obj.points,
-                                coupled=run.coupled)
+                                finger_model=run.finger_model)
     cons = SynthesisConstraints(
         z_table=None if s.above_table is None else obj.table_z_obj,
         table_margin=0.0 if s.above_table is None else s.above_table,
@@ -178,7 +178,7 @@ def plan_hand(run: RunOptions | Scenario, obj: ObjectModel, syn):
     run = _options(run)
     up = obj.base_T_obj.rotation.T @ obj.base_T_user.rotation[:, 2]
     grasp = solve_hand_pregrasp(syn.points, syn.normals, tip_radius=run.fingertip_radius,
-                                object_points=obj.points, center=obj.com, up=up, coupled=run.coupled)
+                                object_points=obj.points, center=obj.com, up=up, finger_model=run.finger_model)
     if not grasp.ok:
         raise run.error(f"unreachable grasp: the hand cannot take the synthesised contacts ({grasp.reason}); "
                         "try other synthesis constraints (hand_reach: true) or another object", "synthesis")
@@ -220,29 +220,30 @@ class ClosingStage:
     fmu: object
     contacts: object
     result: object
-    paths: np.ndarray | None
+    paths: object | None             # HandPaths (hand) or None (straight)
     build_s: float
     path_depth: float | None = None
 
 
-def _hand_paths(run: RunOptions, grasp) -> tuple[np.ndarray, float]:
-    """The hand kinematics' closing paths in FMU finger order, max_depth past the pregrasp or as far as
-    every finger's joint range allows; (paths (T, 3, 3), depth m)."""
-    from ..kinematics.finger_paths import finger_closing_paths
+def _hand_paths(run: RunOptions, grasp):
+    """The motors' closing paths (TorqueSwitch model) in FMU finger order, max_depth past the pregrasp or
+    as far as every finger's motor and joint ranges allow; (HandPaths (tips, counts), depth m)."""
+    from ..kinematics.finger_paths import closing_motion
+    from ..sim.closing import HandPaths
 
     opts = run.closing
     last_exc = None
     for frac in (1.0, 0.75, 0.5, 0.35, 0.25, 0.15):
         depth = opts.max_depth * frac
         try:
-            hp = finger_closing_paths(grasp, np.linspace(0.0, 1.0, 41), depth, start_gap=opts.approach_gap)
+            m = closing_motion(grasp, np.linspace(0.0, 1.0, 201), depth, start_gap=opts.approach_gap)
         except InputError as exc:
             last_exc = exc
             continue
-        paths = np.empty_like(hp)
+        tips, counts = np.empty_like(m.positions), np.empty_like(m.counts)
         for k, f in enumerate(grasp.assignment):  # hand finger k takes synthesis contact f = FMU finger f
-            paths[:, f] = hp[:, k]
-        return paths, depth
+            tips[:, f], counts[:, f] = m.positions[:, k], m.counts[:, k]
+        return HandPaths(tips, counts), depth
     raise run.error(f"the hand cannot close: {last_exc.message}", "simulation.max_depth")
 
 
@@ -270,7 +271,8 @@ def run_closing(run: RunOptions | Scenario, obj: ObjectModel, syn, grasp, *, pro
         result = close_quasistatic(fmu, contacts, run.body_parameters, run.closing, run.quasistatic, mesh=obj.mesh,
                                    paths=paths)
     else:
-        result = close_grasp(fmu, contacts, run.body_parameters, run.closing, paths=paths)
+        result = close_grasp(fmu, contacts, run.body_parameters, run.closing, paths=paths,
+                             snapshots=len(obj.mesh.nodes) if run.animation else 0)
     return ClosingStage(fmu, contacts, result, paths, build_s, path_depth)
 
 

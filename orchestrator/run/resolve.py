@@ -90,7 +90,7 @@ class RunOptions:
     object: ObjectOptions
     synthesis: SynthesisOptions
     fingertip_radius: float          # m
-    coupled: bool                    # the pregrasp's finger model: 1:3 coupling (True) or independent joints
+    finger_model: str                # the pregrasp's finger model: breakaway, coupled or independent
     q_start: tuple | None            # rad, initial arm joints (None: the ready pose)
     law: Law                         # the body law (structure and values; its values are in body_parameters)
     body_parameters: dict            # grasp-body FMU parameters (FMU names, SI)
@@ -102,6 +102,7 @@ class RunOptions:
     execution: ExecutionPlan | None
     formats: tuple
     plots: bool
+    animation: bool
     stop_after: str
     out_dir: str                     # the results root of outputs.dir
 
@@ -191,9 +192,10 @@ def resolve(scn: Scenario) -> RunOptions:
                            c.hand_reach, scn.material.mu)
     q_start = None if scn.arm.q_start_deg is None else tuple(math.radians(v) for v in scn.arm.q_start_deg)
     return RunOptions(scenario=scn, name=scn.name, source=scn.source, object=obj, synthesis=syn,
-                      fingertip_radius=scn.fingertip.radius * MM, coupled=scn.hand.coupled, q_start=q_start,
+                      fingertip_radius=scn.fingertip.radius * MM, finger_model=scn.hand.finger_model, q_start=q_start,
                       law=law_of(scn), body_parameters=body_parameters(scn), inputs_sha256=inputs_hash(scn),
                       closing=closing_options(scn), method=scn.simulation.method,
                       quasistatic=QuasiStaticOptions(), paths=scn.simulation.paths,
                       execution=execution_plan(scn), formats=tuple(scn.outputs.formats), plots=scn.outputs.plots,
+                      animation=scn.outputs.animation,
                       stop_after=scn.stop_after, out_dir=scn.outputs.dir)

@@ -285,9 +285,23 @@ class Hand(_Strict):
     model: Literal["BH8-280"] = Field("BH8-280", description="hand model (only the BH8-280 is modelled)")
     mount: Literal["flange"] = Field("flange", description="hand base bolted on the arm flange (FLANGE_T_HAND "
                                      "identity in orchestrator/kinematics/arm.py; no other mount is modelled)")
-    coupled: bool = Field(False, description="solve the pregrasp with the 1:3 inner/outer coupling (true) or "
-                          "independent joints (false, default: the paper's 2 deg tolerance is met on the paper's "
-                          "objects; the coupling offset is reported)")
+    finger_model: Literal["breakaway", "coupled", "independent"] = Field(
+        "breakaway", description="the fingers of the pregrasp and the closing: breakaway (default; the motor drives "
+        "inner and outer 1:3 until the TorqueSwitch breaks away, then the outer alone: the coupled solution is "
+        "preferred and the fingers that rely on a breakaway are reported), coupled (outer = inner/3 only; misses the "
+        "2 deg tolerance on the paper's objects) or independent (inner and outer solved separately, not a motor state)")
+    coupled: Optional[bool] = Field(None, description="older form of finger_model: true = coupled, false = "
+                                    "independent; must agree with finger_model when both are given")
+
+    @model_validator(mode="after")
+    def _finger_model(self):
+        if self.coupled is not None:
+            want = "coupled" if self.coupled else "independent"
+            if "finger_model" in self.model_fields_set and self.finger_model != want:
+                raise ValueError(f"hand.coupled: {str(self.coupled).lower()} contradicts hand.finger_model: "
+                                 f"{self.finger_model}")
+            self.finger_model = want
+        return self
 
 
 class Arm(_Strict):
@@ -359,10 +373,10 @@ class Simulation(_Strict):
     step: Sec = Q("s", _CO.step, "dynamic path: communication step (pseudo-time)", gt=0, le=0.01)
     end_time: Sec = Q("s", _CO.end_time, "dynamic path: give up the closing (no equilibrium) after this pseudo-time",
                       gt=0, le=100)
-    paths: Literal["straight", "hand"] = Field("straight", description="fingertip paths: straight lines along the "
-                                               "inward normals (default, as the closing's own tests) or the hand "
-                                               "kinematics' closing paths (hand; with the iterative closing they "
-                                               "reached no equilibrium on the cube within 6 s)")
+    paths: Literal["hand", "straight"] = Field("hand", description="fingertip paths: hand (default; the three motors "
+                                               "close the fingers from the pregrasp through the TorqueSwitch model, "
+                                               "the increments are motor counts, the tips move obliquely to the "
+                                               "contact normals) or straight (lines along the inward contact normals)")
     force_cap: Newton = Q("N", _CO.force_cap, "per finger: the closing speed falls to zero at this force", gt=0, le=1000)
     safety: float = Q("1", _CO.safety, "closing ends at the first equilibrium whose holding capacity is >= safety x weight", ge=1, le=100)
     max_depth: mm = Q("mm", _CO.max_depth * 1e3, "largest advance of a finger past its touching point", gt=0, le=50)
@@ -520,6 +534,9 @@ class Outputs(_Strict):
 
     formats: tuple[Literal["csv", "parquet"], ...] = Field(("csv", "parquet"), description="trace formats", min_length=1)
     plots: bool = Field(True, description="write the PNG plots of each stage")
+    animation: bool = Field(False, description="write the paper's Figure 9 as PNG frames (animation/frame_*.png; "
+                            "animation.mp4 too when ffmpeg is on PATH): arm approach, hand pregrasp, finger closing "
+                            "on the deforming object, lift check")
     dir: str = Field("results", description="results root (the run writes <dir>/<name>/), relative to the "
                      "current directory; the command line's --out overrides it")
 

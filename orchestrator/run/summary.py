@@ -42,6 +42,42 @@ def _finite(v):
     return v if math.isfinite(v) else None
 
 
+def threshold_report(clo, grasp) -> list[dict]:
+    """Per hand finger at the threshold state: the threshold force, the motor counts q_Mk (from the motor
+    paths on hand paths; else from the tip's joints through the TorqueSwitch model) and the strain-gauge
+    torques tau = J^T f about the inner and outer joints (N m; f the finger's whole force on the object at
+    its contact point, J the distal link's Jacobian), lever arms, the clutch torque and whether it slips."""
+    from ..kinematics import torque_switch as ts
+    from ..model.interface import out
+
+    r = clo.result
+    tr = r.trace[r.trace.phase == "close"] if "phase" in r.trace else r.trace
+    row = tr.iloc[-1]
+    shift = np.array([0.0, 0.0, clo.fmu.z_shift])
+    vec = lambda stem, f: np.array([float(row[out(stem, f, ax)]) for ax in "xyz"])  # noqa: E731
+    order = list(grasp.assignment)
+    forces = np.array([vec("f", f) for f in order])
+    tips = np.array([vec("c", f) for f in order]) - shift
+    normals = np.array([vec("n", f) for f in order])
+    loads = ts.threshold_loads(grasp, forces, tips=tips, normals=normals,
+                               breakaway_torque=grasp.details.get("breakaway_torque", ts.BREAKAWAY_TORQUE))
+    out_rows = []
+    for k, (f, ld) in enumerate(zip(order, loads)):
+        d = ld.as_dict()
+        counts = None if r.threshold_counts is None else float(r.threshold_counts[f])
+        out_rows.append({"hand_finger": k + 1, "fmu_finger": f, "threshold_N": float(r.thresholds[f]),
+                         "force_norm_N": float(np.linalg.norm(forces[k])),
+                         "counts": counts if counts is not None else d["counts"],
+                         "counts_from": "motor path" if counts is not None else "tip joints",
+                         "touch_counts": None if r.touch_counts is None else float(r.touch_counts[f]),
+                         "tau_inner_Nm": _finite(d["tau_inner_Nm"]), "tau_outer_Nm": _finite(d["tau_outer_Nm"]),
+                         "lever_inner_mm": _finite(d["lever_inner_mm"]), "lever_outer_mm": _finite(d["lever_outer_mm"]),
+                         "inner_deg": _finite(d["inner_deg"]), "outer_deg": _finite(d["outer_deg"]),
+                         "breakaway": d["breakaway"], "clutch_torque_Nm": _finite(d["clutch_torque_Nm"]),
+                         "clutch_slips": bool(d["clutch_slips"]), "plane_error_mm": _finite(d["plane_error_mm"])})
+    return out_rows
+
+
 def build_summary(run: RunOptions, obj, syn, grasp, plan, clo, timings, status, stop) -> dict:
     scn = run.scenario
     g, syn = syn, syn.synthesis
@@ -68,7 +104,16 @@ def build_summary(run: RunOptions, obj, syn, grasp, plan, clo, timings, status, 
         s["pregrasp"] = {
             "q_M": [round(v) for v in grasp.q_m], "q_M_exact": [float(v) for v in grasp.q_m],
             "assignment": [int(i) + 1 for i in grasp.assignment],
-            "finger_model": "coupled 1:3" if grasp.details.get("coupled") else "independent inner/outer",
+            "finger_model": grasp.details.get("finger_model"),
+            "coupled": bool(grasp.details.get("coupled")),
+            # the TorqueSwitch state the pregrasp relies on, per hand finger (breakaway: the inner joint held
+            # at breakaway_inner_deg, the outer joint ahead of the 1:3 coupling)
+            "breakaway": [bool(v) for v in grasp.details.get("breakaway", (False,) * 3)],
+            "breakaway_counts": [_finite(v) for v in grasp.details.get("breakaway_counts", (None,) * 3)],
+            "breakaway_inner_deg": [None if v is None else math.degrees(v)
+                                    for v in grasp.details.get("breakaway_inner", (None,) * 3)],
+            "breakaway_force_N": [_finite(v) for v in grasp.details.get("breakaway_force", (None,) * 3)],
+            "breakaway_torque_Nm": grasp.details.get("breakaway_torque"),
             "coupling_offset_deg": [math.degrees(v) for v in grasp.details.get("coupling_offset", (0, 0, 0))],
             "joint_error_deg": [math.degrees(v) for v in grasp.joint_error],
             "tip_error_mm": [v * 1e3 for v in grasp.tip_error],
@@ -115,9 +160,11 @@ def build_summary(run: RunOptions, obj, syn, grasp, plan, clo, timings, status, 
             "reason": r.reason,
             "lift_slip_mm": [_finite(v * 1e3) for v in r.lift_slip],
             "com_drop_mm": _finite(r.com_drop * 1e3),
-            "order": "thresholds_N[f] is synthesis contact f (FMU finger f); thresholds_by_hand_finger_N[k] is hand "
-                     "finger k+1 (pregrasp.assignment)",
+            "order": "thresholds_N[f] is synthesis contact f (FMU finger f); thresholds_by_hand_finger_N[k] and "
+                     "thresholds_hand[k] are hand finger k+1 (pregrasp.assignment)",
         }
+        if grasp is not None and r.equilibrium:
+            s["closing"]["thresholds_hand"] = threshold_report(clo, grasp)
         s["stable"] = bool(r.stable)
         s["reason"] = r.reason
     warnings = []
@@ -126,7 +173,7 @@ def build_summary(run: RunOptions, obj, syn, grasp, plan, clo, timings, status, 
                         f"not simulation.max_depth = {scn.simulation.max_depth:g} mm")
     if plan is not None and not plan.collision.ok:
         warnings.append(f"approach collision check: {plan.collision.reason}")
-    if grasp is not None and not grasp.details.get("coupled") and max(abs(v) for v in s["pregrasp"]["coupling_offset_deg"]) > 2:
+    if grasp is not None and grasp.details.get("finger_model") == "independent" and max(abs(v) for v in s["pregrasp"]["coupling_offset_deg"]) > 2:
         warnings.append("the independent-joint pregrasp has an outer joint more than 2 deg off the 1:3 coupling "
                         "(reached on the real hand only through a TorqueSwitch breakaway)")
     s["warnings"] = warnings

@@ -91,6 +91,13 @@ class ClosingResult:
     finger_advance: np.ndarray = field(default_factory=lambda: np.full(3, np.nan))  # m, path start -> threshold state
     closing_duration: float | None = None  # s, physical: max(finger_advance) / finger_speed (None: no equilibrium)
     stats: dict = field(default_factory=dict)  # counts and wall times of the path
+    path: str = "straight"            # the fingertip paths: straight (inward normals) or hand (the motors)
+    threshold_counts: np.ndarray | None = None  # (3,) motor counts q_M at the threshold state (hand paths)
+    touch_counts: np.ndarray | None = None      # (3,) motor counts where each finger touched (hand paths)
+    # settled states for the animation: (step, node displacements (N, 3) m, fingertip centres (3, 3) m,
+    # table height m),
+    # table frame of the body FMU (rest nodes: BodyFMU.rest_nodes)
+    snapshots: list = field(default_factory=list, repr=False)
 
 
 def closing_duration(advance: np.ndarray, o: ClosingOptions) -> float:
@@ -107,9 +114,17 @@ def closing_parameters(parameters: dict, o: ClosingOptions) -> dict:
 
 class FingerPaths:
     """Fingertip-centre paths in the table frame, parametrised by the distance ``s`` (m) travelled
-    from the start (R + gap outside the contact): straight inward lines, or waypoints (T, 3, 3)."""
+    from the start (R + gap outside the contact): straight inward lines, or waypoints (T, 3, 3) of the
+    hand's motors (``counts`` (T, 3): the motor counts q_M at each waypoint, FMU finger order).
 
-    def __init__(self, contacts: GraspContacts, shift: np.ndarray, R: float, gap: float, waypoints=None):
+    :meth:`advance` is the closing's increment: every finger moves on by the same penetration along its
+    inward contact normal (on a hand path, the motor counts that give it; the path is oblique to the
+    normal in general), so both kinds of path take the same Newton step on the penetration."""
+
+    def __init__(self, contacts: GraspContacts, shift: np.ndarray, R: float, gap: float, waypoints=None,
+                 counts=None):
+        self.inward = -np.asarray(contacts.normals, float)
+        self.counts_wp = None
         if waypoints is None:
             self.starts = contacts.points + shift + (R + gap) * contacts.normals
             self._dirs = -contacts.normals
@@ -119,6 +134,17 @@ class FingerPaths:
             seg = np.linalg.norm(np.diff(self._wp, axis=0), axis=2)
             self._arc = np.vstack([np.zeros(3), np.cumsum(seg, axis=0)])
             self.starts = self._wp[0]
+            # penetration gained along the inward normal at each waypoint (monotone along a closing path)
+            pen = np.einsum("tfk,fk->tf", self._wp - self._wp[0], self.inward)
+            self._pen = np.maximum.accumulate(pen, axis=0)
+            if counts is not None:
+                self.counts_wp = np.asarray(counts, float)
+                if self.counts_wp.shape != self._wp.shape[:2]:
+                    raise ValueError(f"counts {self.counts_wp.shape} do not match the waypoints {self._wp.shape[:2]}")
+
+    @property
+    def kind(self) -> str:
+        return "straight" if self._wp is None else "hand"
 
     def centre(self, f: int, s: float) -> np.ndarray:
         if self._wp is None:
@@ -127,6 +153,53 @@ class FingerPaths:
 
     def centres(self, s: np.ndarray) -> np.ndarray:
         return np.array([self.centre(f, s[f]) for f in range(3)])
+
+    def counts(self, s: np.ndarray) -> np.ndarray | None:
+        """Motor counts (3,) at advances ``s`` (None: straight paths or no counts given)."""
+        if self.counts_wp is None:
+            return None
+        return np.array([np.interp(s[f], self._arc[:, f], self.counts_wp[:, f]) for f in range(3)])
+
+    def advance(self, s: np.ndarray, inc: float) -> np.ndarray:
+        """Advances (3,) after every finger has moved ``inc`` (m) further along its inward normal."""
+        s = np.asarray(s, float)
+        if self._wp is None:
+            return s + inc
+        out = np.empty(3)
+        for f in range(3):
+            pen = np.interp(s[f], self._arc[:, f], self._pen[:, f])
+            if pen + inc >= self._pen[-1, f]:  # past the last waypoint: on along the last segment's rate
+                d = self._arc[-1, f] - self._arc[-2, f]
+                rate = (self._pen[-1, f] - self._pen[-2, f]) / d if d > 0 else 1.0
+                out[f] = s[f] + inc / max(rate, 1e-3)
+            else:
+                out[f] = float(np.interp(pen + inc, self._pen[:, f], self._arc[:, f]))
+            out[f] = max(out[f], s[f] + 1e-3 * inc)  # never backwards (a flat stretch of the penetration)
+        return out
+
+
+@dataclass(frozen=True)
+class HandPaths:
+    """The hand's closing paths for the FMU (FMU finger order, object frame): tip centre waypoints
+    ``positions`` (T, 3, 3) m and the motor counts ``counts`` (T, 3) that put the tips there."""
+
+    positions: np.ndarray
+    counts: np.ndarray | None = None
+
+
+def finger_track(contacts: GraspContacts, fmu: BodyFMU, R: float, gap: float, paths) -> FingerPaths:
+    """The closing's :class:`FingerPaths` in the FMU's table frame; ``paths``: None (straight), waypoints
+    (T, 3, 3) or :class:`HandPaths`."""
+    shift = np.array([0.0, 0.0, fmu.z_shift])
+    if isinstance(paths, HandPaths):
+        return FingerPaths(contacts, shift, R, gap, paths.positions, paths.counts)
+    return FingerPaths(contacts, shift, R, gap, paths)
+
+
+def node_displacements(body: "GraspBody", n_nodes: int) -> np.ndarray:
+    """The node displacements (N, 3) m of a running dynamic body (its states u{x,y,z}{i})."""
+    names = [f"u{ax}{i}" for i in range(n_nodes) for ax in "xyz"]
+    return np.asarray(body.sim.get(names), float).reshape(n_nodes, 3)
 
 
 class _Closing:
@@ -141,6 +214,7 @@ class _Closing:
         self.phase = "approach"
         self.hold_since: float | None = None
         self.target = np.zeros(3)
+        self.snapshots: list = []
 
     def approach(self, fn: np.ndarray, t: float, o: ClosingOptions) -> None:
         """Each finger moves toward its contact, slowly over the last ``slow_zone``, until it touches."""
@@ -161,13 +235,15 @@ class _Closing:
         if np.all(self.s >= self.target - 1e-12):
             self.phase, self.hold_since = "hold", t
 
-    def next_increment(self, capacity: float, goal: float, depth: float, o: ClosingOptions) -> None:
-        """Close by one more increment: a damped Newton step on the penetration (fn ~ delta^1.5)."""
+    def next_increment(self, capacity: float, goal: float, depth: float, o: ClosingOptions,
+                       track: FingerPaths) -> None:
+        """Close by one more increment: a damped Newton step on the penetration (fn ~ delta^1.5), the
+        same penetration for every finger (:meth:`FingerPaths.advance`: motor counts on hand paths)."""
         if capacity <= 0 or depth <= 0:
             inc = o.max_increment
         else:
             inc = 0.8 * depth * ((goal / capacity) ** (2 / 3) - 1)
-        self.target = self.s + float(np.clip(inc, o.min_increment, o.max_increment))
+        self.target = track.advance(self.s, float(np.clip(inc, o.min_increment, o.max_increment)))
         self.phase = "advance"
 
     def at_max_depth(self, o: ClosingOptions) -> bool:
@@ -175,12 +251,15 @@ class _Closing:
 
 
 def close_grasp(fmu: BodyFMU, contacts: GraspContacts, parameters: dict, options: ClosingOptions = ClosingOptions(),
-                paths: np.ndarray | None = None) -> ClosingResult:
+                paths: "np.ndarray | HandPaths | None" = None, *, snapshots: int = 0) -> ClosingResult:
     """Run approach, squeeze, settle and the lift check; returns thresholds, flags and the trace.
 
     ``parameters``: FMU parameters (SI; the FMU's defaults for the others). ``contacts`` in the
     object frame (m). ``paths`` (optional, (T, 3, 3) in the object frame): fingertip centre
-    waypoints from the hand kinematics, followed by arc length instead of the straight lines.
+    waypoints from the hand kinematics, followed by arc length instead of the straight lines; a
+    :class:`HandPaths` adds the motor counts, reported at the touch and the thresholds).
+    ``snapshots``: the body's node count to record the node displacements at every settled state
+    (``result.snapshots``, for the animation; 0: none).
 
     Times in the result are pseudo-times (module docstring); ``closing_duration`` is physical.
     """
@@ -188,16 +267,18 @@ def close_grasp(fmu: BodyFMU, contacts: GraspContacts, parameters: dict, options
     t0, cpu0 = time.perf_counter(), time.process_time()
     R, rho, mu = (float(parameters.get(name, default(name))) for name in ("R", "rho", "mu"))
     weight = rho * fmu.mass_per_density * G
-    track = FingerPaths(contacts, np.array([0.0, 0.0, fmu.z_shift]), R, o.approach_gap, paths)
+    track = finger_track(contacts, fmu, R, o.approach_gap, paths)
     params = closing_parameters(parameters, o)
     window_n = max(2, int(round(o.window / o.step)))
     with GraspBody(fmu, params, track.starts, list(TRACE_OUTPUTS)) as body:
-        st, vals, eq_time = _iterative_closing(body, track, weight, mu, R, fmu.radius, o)
+        st, vals, eq_time = _iterative_closing(body, track, weight, mu, R, fmu.radius, o, snapshots)
         trace_close = body.trace()
         thresholds, tangential = body.fingers(vals, "fn"), body.fingers(vals, "ft")
         residuals = _equilibrium(trace_close.iloc[-window_n:], weight, fmu.radius, o)[1]
         common = dict(method="dynamic", increments=st.increments, touch_distances=list(st.s_touch),
-                      finger_advance=st.s.copy())
+                      finger_advance=st.s.copy(), path=track.kind, threshold_counts=track.counts(st.s),
+                      touch_counts=None if None in st.s_touch else track.counts(np.array(st.s_touch, float)),
+                      snapshots=st.snapshots)
         if eq_time is None:
             trace_close["phase"] = "close"
             return ClosingResult(thresholds, tangential, False, None, st.touch_t, False,
@@ -205,6 +286,8 @@ def close_grasp(fmu: BodyFMU, contacts: GraspContacts, parameters: dict, options
                                  f"residuals {residuals})", np.full(3, np.nan), float("nan"), trace_close, residuals,
                                  **common, stats=_stats(body, t0, cpu0, o))
         lift = _lift_check(body, vals, window_n, o)
+        if snapshots:
+            st.snapshots.append(("lift", node_displacements(body, snapshots), track.centres(st.s), -o.lift_drop))
         stats = _stats(body, t0, cpu0, o)
     lift.trace["phase"] = np.where(lift.trace.time <= eq_time + 1e-12, "close", "lift")
     stable, reason = lift.verdict(o)
@@ -219,8 +302,8 @@ def _stats(body: GraspBody, t0: float, cpu0: float, o: ClosingOptions) -> dict:
             "wall_total_s": time.perf_counter() - t0, "cpu_total_s": time.process_time() - cpu0}
 
 
-def _iterative_closing(body: GraspBody, track: _Paths, weight: float, mu: float, R: float, radius: float,
-                       o: ClosingOptions) -> tuple[_Closing, dict, float | None]:
+def _iterative_closing(body: GraspBody, track: FingerPaths, weight: float, mu: float, R: float, radius: float,
+                       o: ClosingOptions, snapshots: int = 0) -> tuple[_Closing, dict, float | None]:
     """The paper's iterative closing: hold the commands until static equilibrium; stop at the first
     that holds ``safety`` x the weight (or at ``max_depth``), else close by one more increment.
     Returns the state, the last outputs and the equilibrium time (None: none within ``end_time``)."""
@@ -240,6 +323,9 @@ def _iterative_closing(body: GraspBody, track: _Paths, weight: float, mu: float,
             if not ok:
                 continue
             st.increments += 1
+            if snapshots:
+                st.snapshots.append(("touch" if st.increments == 1 else "close", node_displacements(body, snapshots),
+                                     track.centres(st.s), 0.0))
             # settled: the closing is over when the grasp holds the weight with the safety factor,
             # else the fingers close by one more increment
             normals = body.finger_vectors(vals, "n")
@@ -248,7 +334,7 @@ def _iterative_closing(body: GraspBody, track: _Paths, weight: float, mu: float,
                                         com=body.vector(vals, "com"), at_most=True)
             if capacity >= goal or st.at_max_depth(o):
                 return st, vals, body.time
-            st.next_increment(capacity, goal, float(np.mean(body.fingers(vals, "delta"))), o)
+            st.next_increment(capacity, goal, float(np.mean(body.fingers(vals, "delta"))), o, track)
     return st, vals, None
 
 

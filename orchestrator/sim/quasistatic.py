@@ -96,7 +96,7 @@ from ..grasp.quality import holding_capacity
 from ..model.interface import AXES, FINGERS, TABLE_HEIGHT, default, fingertip_command, fingertip_start, out
 from ..model.network import Network
 from .body import BodyFMU, on_table
-from .closing import (G, TRACE_OUTPUTS, ClosingResult, FingerPaths, close_grasp, closing_duration,
+from .closing import (G, TRACE_OUTPUTS, ClosingResult, FingerPaths, close_grasp, closing_duration, finger_track,
                       closing_parameters)
 from .options import ClosingOptions, QuasiStaticOptions
 
@@ -837,7 +837,7 @@ class _QuasiStaticClosing:
         self.fmu, self.o, self.qs = fmu, o, qs
         self.R, self.mu, rho = (float(parameters.get(k, default(k))) for k in ("R", "mu", "rho"))
         self.weight = rho * fmu.mass_per_density * G
-        self.track = FingerPaths(contacts, np.array([0.0, 0.0, fmu.z_shift]), self.R, o.approach_gap, paths)
+        self.track = finger_track(contacts, fmu, self.R, o.approach_gap, paths)
         self.dyn_params = closing_parameters(parameters, o)
         params = {**self.dyn_params, "ct": 0.0}   # the static instance: ct = 0 (module docstring)
         for f in range(FINGERS):
@@ -847,6 +847,7 @@ class _QuasiStaticClosing:
         self.rows: list[dict] = []
         self.timing = {"setup_s": time.perf_counter() - t0}
         self.s = np.zeros(FINGERS)
+        self.snapshots: list = []
 
     def centres(self, s: np.ndarray) -> np.ndarray:
         """Fingertip centres (3, 3), m, at advances ``s`` (3,) m along the paths."""
@@ -861,6 +862,11 @@ class _QuasiStaticClosing:
         row = {"increment": len(self.rows), "step": step, "phase": "lift" if step == "lift" else "close",
                TABLE_HEIGHT: b.z_table}
         row.update({f"s{f}": float(self.s[f]) for f in range(FINGERS)})
+        q = self.track.counts(self.s)
+        if q is not None:
+            row.update({f"counts{f}": float(q[f]) for f in range(FINGERS)})
+        if step != "settle":
+            self.snapshots.append((step, (b.u.reshape(-1, 3)).copy(), b.c.copy(), float(b.z_table)))
         row.update({k: v for k, v in outputs.items() if k in b.outputs})
         row.update(newton_iterations=its, rhs_evaluations=b.me.n_rhs, residual_max=outputs["residual_max"])
         row.update({f"slip{f}": float(outputs["slip"][f]) for f in range(FINGERS)})
@@ -930,7 +936,7 @@ class _QuasiStaticClosing:
                 inc = o.max_increment
             else:  # fn ~ delta^1.5: a damped Newton step on the penetration (close_grasp's rule)
                 inc = 0.8 * depth * ((goal / capacity) ** (2 / 3) - 1)
-            self.s = self.s + float(np.clip(inc, o.min_increment, o.max_increment))
+            self.s = self.track.advance(self.s, float(np.clip(inc, o.min_increment, o.max_increment)))
             outputs, its = b.solve(self.centres(self.s), 0.0)
 
     def lift_check(self, outputs: dict) -> tuple[bool, str, np.ndarray, float]:
@@ -999,14 +1005,15 @@ class _QuasiStaticClosing:
             thresholds, tangential, True, None, [None] * FINGERS, stable, reason, slip, drop, pd.DataFrame(self.rows),
             residuals, method="quasistatic", increments=increments, touch_distances=[float(x) for x in s_touch],
             finger_advance=advance, closing_duration=closing_duration(advance, o), stats=stats,
-            states={"closing": closing_state, "lift": lift_state})
+            path=self.track.kind, threshold_counts=self.track.counts(advance), touch_counts=self.track.counts(s_touch),
+            snapshots=self.snapshots, states={"closing": closing_state, "lift": lift_state})
 
     def close(self) -> None:
         self.body.close()
 
 
 def close_quasistatic(fmu: BodyFMU, contacts: GraspContacts, parameters: dict, options: ClosingOptions = ClosingOptions(),
-                      qs: QuasiStaticOptions = QuasiStaticOptions(), *, mesh, paths: np.ndarray | None = None
+                      qs: QuasiStaticOptions = QuasiStaticOptions(), *, mesh, paths=None
                       ) -> ClosingResult:
     """The closing of :func:`orchestrator.sim.closing.close_grasp` (same inputs, same result fields)
     on static equilibria solved by Newton through the FMU's Model Exchange interface.
@@ -1018,7 +1025,9 @@ def close_quasistatic(fmu: BodyFMU, contacts: GraspContacts, parameters: dict, o
     and whose facets the friction increments. ``contacts``: object frame, m. ``parameters``: FMU
     parameters (SI) as for close_grasp; ``options``: the closing logic (increments, safety, lift
     drop, tolerances), as for close_grasp; ``qs``: the numerics of the static solves; ``paths``:
-    optional fingertip-centre waypoints (T, 3, 3), object frame, as for close_grasp.
+    optional fingertip-centre waypoints (T, 3, 3) or :class:`~orchestrator.sim.closing.HandPaths`
+    (with the motor counts), object frame, as for close_grasp. Every solved state after the settling
+    is kept in ``result.snapshots`` (node displacements, for the animation).
 
     Returns a :class:`QuasiStaticResult` (``method`` "quasistatic", no times, ``increments`` and the
     physical ``closing_duration``; ``stats`` counts RHS evaluations, Newton iterations, Jacobians,
@@ -1041,7 +1050,7 @@ def close_quasistatic(fmu: BodyFMU, contacts: GraspContacts, parameters: dict, o
         reason = f"{type(exc).__name__}: {exc}"
     log.warning("quasi-static closing failed (%s): falling back to the dynamic closing", reason)
     t_fallback = time.perf_counter()
-    result = close_grasp(fmu, contacts, parameters, options, paths)
+    result = close_grasp(fmu, contacts, parameters, options, paths, snapshots=len(mesh.nodes))
     result.fallback_reason = reason
     result.stats.update(wall_quasistatic_attempt_s=t_fallback - t_start, wall_total_s=time.perf_counter() - t_start,
                         cpu_total_s=time.process_time() - cpu_start)
@@ -1056,7 +1065,7 @@ def static_residual(fmu: BodyFMU, mesh, contacts: GraspContacts, parameters: dic
     mass, N) and the largest rates of ``w`` (m/s), ``cv`` (m/s^2) and ``dc`` (m/s). All vanish at a
     static state of the dynamic model."""
     R = float(parameters.get("R", default("R")))
-    track = FingerPaths(contacts, np.array([0.0, 0.0, fmu.z_shift]), R, options.approach_gap, paths)
+    track = finger_track(contacts, fmu, R, options.approach_gap, paths)
     params = closing_parameters(parameters, options)
     for f in range(FINGERS):
         for k, ax in enumerate(AXES):
