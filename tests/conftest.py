@@ -78,3 +78,16 @@ def sphere_closing(sphere_body):
 def cylinder_closing(cylinder_body):
     """The dynamic closing of the cylinder as :func:`cube_closing` (about 45-80 s)."""
     return _dynamic_closing(cylinder_body)
+
+
+@pytest.fixture(scope="session")
+def sphere_scenario_run(tmp_path_factory):
+    """The bundled sphere scenario run end to end with its defaults (hand paths through the motors, the
+    breakaway finger model, the quasi-static closing) and ``outputs.animation: true``, written to a
+    temporary folder (about 15-35 s): the RunReport."""
+    from orchestrator.run.pipeline import run_scenario
+    from orchestrator.run.scenario import load_scenario
+
+    scn = load_scenario(REPO / "scenarios" / "sphere.yaml")
+    scn = scn.model_copy(update={"outputs": scn.outputs.model_copy(update={"animation": True})})
+    return run_scenario(scn, tmp_path_factory.mktemp("runs"))

@@ -233,7 +233,7 @@ def _hand_paths(run: RunOptions, grasp):
 
     opts = run.closing
     last_exc = None
-    for frac in (1.0, 0.75, 0.5, 0.35, 0.25, 0.15):
+    for frac in (1.0, 0.75, 0.5, 0.35, 0.25, 0.15, 0.1, 0.05, 0.025, 0.01):
         depth = opts.max_depth * frac
         try:
             m = closing_motion(grasp, np.linspace(0.0, 1.0, 201), depth, start_gap=opts.approach_gap)
@@ -270,6 +270,8 @@ def run_closing(run: RunOptions | Scenario, obj: ObjectModel, syn, grasp, *, pro
     if run.method == "quasistatic":
         result = close_quasistatic(fmu, contacts, run.body_parameters, run.closing, run.quasistatic, mesh=obj.mesh,
                                    paths=paths)
+        if not run.animation:
+            result.snapshots = []
     else:
         result = close_grasp(fmu, contacts, run.body_parameters, run.closing, paths=paths,
                              snapshots=len(obj.mesh.nodes) if run.animation else 0)

@@ -114,6 +114,10 @@ def write_results(run: RunOptions, summary, obj, syn, grasp, plan, clo, out_dir:
             if run.plots:
                 _plot_closing(tmp / "closing.png", clo, grasp)
                 files.append("closing.png")
+        if clo is not None and run.animation:
+            from .animation import write_animation
+
+            files += [str(f.relative_to(tmp)) for f in write_animation(tmp, obj=obj, grasp=grasp, plan=plan, clo=clo)]
         if exe is not None:
             fmts = run.formats
             try:

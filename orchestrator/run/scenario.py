@@ -293,15 +293,16 @@ class Hand(_Strict):
     coupled: Optional[bool] = Field(None, description="older form of finger_model: true = coupled, false = "
                                     "independent; must agree with finger_model when both are given")
 
-    @model_validator(mode="after")
-    def _finger_model(self):
-        if self.coupled is not None:
-            want = "coupled" if self.coupled else "independent"
-            if "finger_model" in self.model_fields_set and self.finger_model != want:
-                raise ValueError(f"hand.coupled: {str(self.coupled).lower()} contradicts hand.finger_model: "
-                                 f"{self.finger_model}")
-            self.finger_model = want
-        return self
+    @model_validator(mode="before")
+    @classmethod
+    def _finger_model(cls, data):
+        if isinstance(data, dict) and isinstance(data.get("coupled"), bool):
+            want = "coupled" if data["coupled"] else "independent"
+            if "finger_model" in data and data["finger_model"] != want:
+                raise ValueError(f"hand.coupled: {str(data['coupled']).lower()} contradicts hand.finger_model: "
+                                 f"{data['finger_model']}")
+            data = {**data, "finger_model": want}
+        return data
 
 
 class Arm(_Strict):
