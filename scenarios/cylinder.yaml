@@ -18,3 +18,7 @@ synthesis:
   # keep only triangles the hand reaches (the default min_holding already gives one here; the
   # paper's criterion alone picks contacts at different heights that only the table keeps up)
   constraints: {hand_reach: true}
+# The motors' closing paths (the default, simulation.paths: hand) reach no equilibrium on this
+# cylinder yet (issue 15, README "Hand paths"): straight paths along the contact normals.
+simulation:
+  paths: straight

@@ -17,3 +17,7 @@ material:
   nu: 0.39
   mu: 0.5
 stop_after: arm
+# The motors' closing paths (simulation.paths: hand, the default) cannot close this grasp: a
+# broken-away finger stalls on its outer-joint stop (issue 15): straight paths along the normals.
+simulation:
+  paths: straight

@@ -258,13 +258,13 @@ def run_closing(run: RunOptions | Scenario, obj: ObjectModel, syn, grasp, *, pro
 
     run = _options(run)
     contacts = GraspContacts(syn.points, syn.normals)
-    paths, path_depth = _hand_paths(run, grasp) if run.paths == "hand" else (None, None)
     t0 = time.perf_counter()
     try:
         fmu = body_fmu(obj.mesh, contacts, R=run.fingertip_radius, options=run.closing, law=run.law)
     except BodyMeshError as exc:  # refused before a build
         raise run.error(str(exc), "object.mesh" if run.object.mesh_file else "object") from None
     build_s = time.perf_counter() - t0
+    paths, path_depth = _hand_paths(run, grasp) if run.paths == "hand" else (None, None)
     if progress:
         progress("closing")
     if run.method == "quasistatic":
