@@ -31,6 +31,7 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "identify": ("orchestrator.commands.identify", "fit the foam's E and beta to compression tests (CSV/Excel) with the CompressionTest FMU in the loop"),
     "execute": ("orchestrator.commands.execute", "emulated execution: force-controlled closing to the planned thresholds, lift, carry, set down; robustness to E, mu, mass"),
     "batch": ("orchestrator.commands.batch", "many scenarios (files, dirs, globs; sweeps) in parallel, resumable, with a summary table"),
+    "export-ssp": ("orchestrator.commands.export_ssp", "a run's body FMU with the parameters of its closing as an SSP 1.0 package for other tools"),
 }
 
 EXIT_USAGE = 2

@@ -44,3 +44,69 @@ def cube_closing(cube_body):
 
     _mesh, contacts, fmu = cube_body
     return close_grasp(fmu, contacts, CUBE_PLANNING, ClosingOptions())
+
+
+@pytest.fixture(scope="session")
+def cube_run(tmp_path_factory):
+    """`softgrasp run scenarios/cube.yaml` once per session (about a minute, the committed cube FMU):
+    (exit code, result folder). Tests read the folder; they never change it."""
+    from orchestrator.cli import main
+
+    out = tmp_path_factory.mktemp("results")
+    code = main(["run", str(REPO / "scenarios" / "cube.yaml"), "--out", str(out), "--quiet"])
+    return code, out / "cube"
+
+
+#: the FMUs the tests build with this checkout's build step (the post-processor included, issue 17) as long
+#: as fmus/ holds builds from before it: two library models and a small new grasp body (40 nodes)
+CURRENT_FMUS = ("SingleContact", "CompressionTestCube", "GraspBodySmall")
+
+
+def committed_is_current(path: Path) -> bool:
+    """fmus/<name>.fmu was built with this checkout's post-processor (its build record says so)."""
+    from orchestrator.fmu.build import build_info
+    from orchestrator.fmu.postprocess import POSTPROCESS_VERSION
+
+    return path.exists() and build_info(path).get("postprocess") == POSTPROCESS_VERSION
+
+
+def small_body():
+    """A small new grasp body: a 40-node cube of 40 mm with its liftable grasp -> (mesh, contacts)."""
+    from orchestrator.geometry.meshing import mesh_primitive
+    from orchestrator.grasp.liftable import liftable_grasp
+
+    mesh = mesh_primitive("cube", {"edge": 0.04}, target_nodes=40)
+    return mesh, liftable_grasp(mesh)
+
+
+@pytest.fixture(scope="session")
+def current_fmu():
+    """current_fmu(name) -> path of an FMU as this checkout's build step makes it (name in CURRENT_FMUS, or a
+    committed FMU). The committed fmus/<name>.fmu if its build record names this post-processor, else a
+    build through the build cache: the library models with `build_fmu`, GraspBodySmall with
+    `sim.body.body_fmu` (a body no FMU in fmus/ has, so it is built). About 70 s the first time, once."""
+    from orchestrator.fmu.build import build_fmu
+    from orchestrator.fmu.library import flatten_library
+    from orchestrator.model import modelgen
+    from orchestrator.paths import cache_dir
+    from orchestrator.sim.body import body_fmu
+
+    done: dict[str, Path] = {}
+
+    def get(name: str) -> Path:
+        if name in done:
+            return done[name]
+        committed = FMU_DIR / f"{name}.fmu"
+        if committed_is_current(committed):
+            done[name] = committed
+        elif name == "GraspBodySmall":
+            mesh, contacts = small_body()
+            done[name] = body_fmu(mesh, contacts, R=0.01).path
+        elif name in ("SingleContact", "CompressionTestCube", "CompressionTestCylinder"):
+            done[name] = build_fmu(flatten_library(), f"SoftGrasp.{name}", None, generator_version=modelgen.GENERATOR_VERSION,
+                                   cache_dir=cache_dir() / "fmus").fmu
+        else:
+            raise AssertionError(f"fmus/{name}.fmu was built before the post-processor; no test build for it")
+        return done[name]
+
+    return get

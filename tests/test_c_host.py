@@ -1,10 +1,11 @@
-"""A second, independent FMI 3.0 importer: tests/fmi3_host/fmi3_host.c against fmpy (issue 17, item 2).
+"""A second, independent FMI 3.0 importer: tests/fmi3_host/fmi3_host.c against fmpy (issue 17).
 
 The C host dlopens the binary of an extracted FMU and drives it through the FMI 3.0 C API by itself
 (see the comment at the top of fmi3_host.c for its job-file format). Here it is built with the system
-C compiler (warnings are errors) and run on the committed FMUs with the *same* parameters and the
-same inputs per communication step as :class:`orchestrator.fmu.cosim.CoSimulation`; the two traces must
-agree.
+C compiler (warnings are errors) and run on the committed FMUs and on the FMUs of this checkout's build
+step (``current_fmu`` of tests/conftest.py: the post-processor included) with the *same* parameters and
+the same inputs per communication step as :class:`orchestrator.fmu.cosim.CoSimulation`; the two traces
+must agree.
 
 Agreement measure, per output column j over the whole run (rows: the state after initialisation and
 after every step)::
@@ -47,15 +48,25 @@ DT = 1e-3
 # ------------------------------------------------------------------------------------------------
 
 @pytest.fixture(scope="module")
-def extracted(tmp_path_factory):
-    """extracted(name) -> directory of fmus/<name>.fmu unzipped with zipfile (once per module)."""
+def fmu_path(current_fmu):
+    """fmu_path(name) -> fmus/<name>.fmu, or for "current:<name>" current_fmu(name) (this checkout's build)."""
+    def get(name: str) -> Path:
+        kind, _, short = name.rpartition(":")
+        return current_fmu(short) if kind == "current" else FMUS / f"{name}.fmu"
+
+    return get
+
+
+@pytest.fixture(scope="module")
+def extracted(tmp_path_factory, fmu_path):
+    """extracted(name) -> directory of the FMU fmu_path(name) unzipped with zipfile (once per module)."""
     root = tmp_path_factory.mktemp("fmus")
     done: dict[str, Path] = {}
 
     def extract(name: str) -> Path:
         if name not in done:
-            target = root / name
-            with zipfile.ZipFile(FMUS / f"{name}.fmu") as archive:
+            target = root / name.replace(":", "-")
+            with zipfile.ZipFile(fmu_path(name)) as archive:
                 archive.extractall(target)
             done[name] = target
         return done[name]
@@ -128,10 +139,10 @@ def parse_csv(text: str) -> tuple[list[str], np.ndarray]:
     return header, np.asarray(rows, dtype=float).reshape(len(rows), len(header))
 
 
-def run_both(name: str, parameters: dict[str, float], blocks, extracted, c_host, tmp_path):
+def run_both(name: str, parameters: dict[str, float], blocks, extracted, c_host, tmp_path, fmu_path):
     """The scenario through CoSimulation (fmpy) and through the C host; returns (outputs, fmpy, c),
     both traces as arrays with the columns time, *outputs."""
-    model = FMUModel.load(FMUS / f"{name}.fmu")
+    model = FMUModel.load(fmu_path(name))
     outputs = model.names("output")
     with CoSimulation(model, parameters, outputs=outputs) as sim:
         # exactly what CoSimulation set in Initialization Mode: checked parameters, then every input
@@ -142,7 +153,7 @@ def run_both(name: str, parameters: dict[str, float], blocks, extracted, c_host,
         reference = sim.trace()[["time", *outputs]].to_numpy()
 
     fmu_dir = extracted(name)
-    job = write_job(tmp_path / f"{name}.job", model, init, outputs, blocks)
+    job = write_job(tmp_path / f"{name.replace(':', '-')}.job", model, init, outputs, blocks)
     proc = run_host(c_host(fmu_dir), fmu_dir, job)
     assert proc.returncode == 0, f"fmi3_host failed ({proc.returncode}):\n{proc.stderr}"
     header, ours = parse_csv(proc.stdout)
@@ -187,10 +198,11 @@ def single_contact_blocks():
     return blocks
 
 
-def test_single_contact_press_and_slide_agrees_with_fmpy(extracted, c_host, tmp_path):
+@pytest.mark.parametrize("name", ["SingleContact", "current:SingleContact"])
+def test_single_contact_press_and_slide_agrees_with_fmpy(name, extracted, c_host, tmp_path, fmu_path):
     # non-default parameters, so a host that dropped them would not agree
     params = {"mu": 0.3, "E2": 3.5e6, "gamma": 5.0}
-    outputs, ref, ours = run_both("SingleContact", params, single_contact_blocks(), extracted, c_host, tmp_path)
+    outputs, ref, ours = run_both(name, params, single_contact_blocks(), extracted, c_host, tmp_path, fmu_path)
     assert {"fn", "ft", "delta", "slipping", "u", "w"} <= set(outputs)
     # the scenario exercises what it should: the press loads the contact, the slide makes it slip
     fn, slipping, u = (column(outputs, ours, n) for n in ("fn", "slipping", "u"))
@@ -202,16 +214,21 @@ def test_single_contact_press_and_slide_agrees_with_fmpy(extracted, c_host, tmp_
 
 
 def grasp_blocks(model: FMUModel, n_fast: int = 90, n_slow: int = 80, n_hold: int = 30,
-                 fast: float = 0.02, slow: float = 0.005):
+                 fast: float = 0.02, slow: float = 0.005, toward_axis: bool = False):
     """The three fingertips move inward from their starts (the parameters c{f}{ax}0, 2 mm off the
     cube's faces) along their face normal (the dominant horizontal axis): 20 mm/s for 90 steps
     (1.8 mm), then 5 mm/s for 80 steps (0.4 mm more: contact after about 150 steps, ~0.15 mm of
-    indentation, ~2 N per finger), then held for 30 steps; 200 steps of 1 ms."""
+    indentation, ~2 N per finger), then held for 30 steps; 200 steps of 1 ms. ``toward_axis``: inward
+    horizontally toward the vertical axis through the origin instead (a body centred there whose contacts
+    are not all on faces, e.g. on an edge: the start is then 2 mm off along the edge's normal)."""
     start = {f: np.array([model.variable(f"c{f}{ax}0").start for ax in "xyz"]) for f in range(3)}
     inward = {}
     for f, c in start.items():
-        axis = int(np.argmax(np.abs(c[:2])))
         inward[f] = np.zeros(3)
+        if toward_axis:
+            inward[f][:2] = -c[:2] / np.hypot(c[0], c[1])
+            continue
+        axis = int(np.argmax(np.abs(c[:2])))
         inward[f][axis] = -np.sign(c[axis])
     blocks, s = [], 0.0
     for i in range(n_fast + n_slow):
@@ -222,10 +239,13 @@ def grasp_blocks(model: FMUModel, n_fast: int = 90, n_slow: int = 80, n_hold: in
     return blocks
 
 
-def test_grasp_body_cube_closing_agrees_with_fmpy(extracted, c_host, tmp_path):
-    model = FMUModel.load(FMUS / "GraspBodyCube.fmu")
+@pytest.mark.parametrize("name", ["GraspBodyCube", "current:GraspBodySmall"])
+def test_grasp_body_closing_agrees_with_fmpy(name, extracted, c_host, tmp_path, fmu_path):
+    """The paper cube (committed) and a small cube of 40 mm built with the post-processor."""
+    model = FMUModel.load(fmu_path(name))
     params = {"E": 4.0e6, "mu": 0.4}
-    outputs, ref, ours = run_both("GraspBodyCube", params, grasp_blocks(model), extracted, c_host, tmp_path)
+    blocks = grasp_blocks(model, toward_axis=name == "current:GraspBodySmall")  # one of its contacts is on an edge
+    outputs, ref, ours = run_both(name, params, blocks, extracted, c_host, tmp_path, fmu_path)
     named = [*(f"fn{f}" for f in range(3)), *(f"delta{f}" for f in range(3)), "comz", "kineticEnergy"]
     assert set(named) <= set(outputs)
     # every fingertip reaches the body and loads it; the body moves
@@ -236,9 +256,10 @@ def test_grasp_body_cube_closing_agrees_with_fmpy(extracted, c_host, tmp_path):
     assert_agree(outputs, ref, ours)
 
 
-def test_host_refuses_a_wrong_instantiation_token(extracted, c_host, tmp_path):
-    model = FMUModel.load(FMUS / "SingleContact.fmu")
-    fmu_dir = extracted("SingleContact")
+@pytest.mark.parametrize("name", ["SingleContact", "current:SingleContact"])
+def test_host_refuses_a_wrong_instantiation_token(name, extracted, c_host, tmp_path, fmu_path):
+    model = FMUModel.load(fmu_path(name))
+    fmu_dir = extracted(name)
     exe = c_host(fmu_dir)
     blocks = [(DT, 5, {"deltaRef": 1e-4})]
     good = run_host(exe, fmu_dir, write_job(tmp_path / "good.job", model, {}, ["fn"], blocks))
@@ -249,10 +270,23 @@ def test_host_refuses_a_wrong_instantiation_token(extracted, c_host, tmp_path):
     bad = run_host(exe, fmu_dir, write_job(tmp_path / "bad.job", model, {}, ["fn"], blocks, token=wrong))
     assert bad.returncode != 0
     assert bad.stdout == ""
-    # The FMU's own logger message if it gives one (lines "[fmu] ..."), else the host's message;
-    # the host names the failed call and the token in either case.
+    # the host names the failed call and the token; the post-processed FMU says why through its logger
+    # ("[fmu] ...": rumoca's code discards the logger)
     assert "fmi3InstantiateCoSimulation returned NULL" in bad.stderr
     assert wrong in bad.stderr
+    if name.startswith("current:"):
+        assert '[fmu] ' in bad.stderr and f'instantiationToken "{wrong}" does not match' in bad.stderr
+
+
+def test_host_prints_the_fmus_refusal_of_an_out_of_range_parameter(extracted, c_host, tmp_path, fmu_path):
+    """The bounds are checked by the (post-processed) FMU itself in fmi3SetFloat64, not by the importer:
+    the independent host, which checks nothing, gets fmi3Error and the FMU's message."""
+    model = FMUModel.load(fmu_path("current:SingleContact"))
+    fmu_dir = extracted("current:SingleContact")
+    job = write_job(tmp_path / "range.job", model, {"nu2": 0.7}, ["fn"], [(DT, 2, {"deltaRef": 1e-4})])
+    proc = run_host(c_host(fmu_dir), fmu_dir, job)
+    assert proc.returncode == 3 and proc.stdout == ""
+    assert "[fmu] " in proc.stderr and "fmi3SetFloat64: nu2 = 0.7 refused: must be in [-1, 0.5)" in proc.stderr
 
 
 def test_host_reports_a_failed_call_and_exits_non_zero(extracted, c_host, tmp_path):

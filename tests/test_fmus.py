@@ -1,5 +1,8 @@
-"""Every FMU in fmus/ is valid FMI 3.0, simulates in CS and ME, and CS agrees with ME."""
+"""Every FMU in fmus/ is valid FMI 3.0, simulates in CS and ME, and CS agrees with ME; so do the FMUs of this
+checkout's build step (``current_fmu``, tests/conftest.py), and with their nominals ME agrees with CS at the
+importer's default tolerance too (issue 17)."""
 
+import re
 import zipfile
 from pathlib import Path
 
@@ -10,6 +13,8 @@ from fmpy.validation import validate_fmu
 
 from orchestrator.fmu.cosim import FMUModel, simulate_cs, simulate_me
 from orchestrator.errors import FMUError
+
+from conftest import CURRENT_FMUS
 
 FMUS = sorted((Path(__file__).resolve().parent.parent / "fmus").glob("*.fmu"))
 
@@ -31,6 +36,15 @@ def test_fmus_exist():
 
 @pytest.mark.parametrize("fmu", FMUS, ids=lambda p: p.stem)
 def test_model_description_is_valid(fmu):
+    _check_valid(fmu)
+
+
+@pytest.mark.parametrize("name", CURRENT_FMUS)
+def test_current_builds_are_valid(current_fmu, name):
+    _check_valid(current_fmu(name))
+
+
+def _check_valid(fmu):
     problems = validate_fmu(str(fmu))
     assert problems == [], problems
     md = read_model_description(str(fmu), validate=True)
@@ -55,15 +69,55 @@ def test_fmu_stands_alone(fmu):
 
 @pytest.mark.parametrize("fmu", FMUS, ids=lambda p: p.stem)
 def test_cs_and_me_agree(fmu):
-    """CS (rumoca's RK45 per step) and ME (fmpy's CVode) give the same outputs within 2 % of range."""
+    """CS (rumoca's RK45 per step) and ME (fmpy's CVode, relative tolerance 1e-8) give the same outputs
+    within 2 % of range."""
+    _check_cs_me(fmu, 1e-8)
+
+
+def _closing_inputs(model):
+    """A grasp body: the fingertips close on the body (tests/test_c_host.py's 200 ms closing: contact after
+    about 150 ms, 1.5-2 N per finger), as piecewise-constant commands of 1 ms."""
+    from test_c_host import grasp_blocks
+
+    held = {n: model.variables[n].start or 0.0 for n in model.names("input")}
+    commands = []
+    for dt, n, u in grasp_blocks(model, toward_axis=True):
+        held = {**held, **u}
+        commands += [held] * n
+    return lambda t: commands[min(int(round(t / 1e-3)), len(commands) - 1)]
+
+
+@pytest.mark.parametrize("name", CURRENT_FMUS)
+def test_cs_and_me_agree_at_the_importers_default_tolerance(current_fmu, name):
+    """With the nominals of the post-processor, ME at what an importer does by default (fmpy: relative
+    tolerance 1e-5 as the DefaultExperiment gives none, absolute 1e-5 x each state's nominal) agrees with
+    CS within 2 % of range (with rumoca's nominals of 1.0 the contact of SingleContact and of the paper
+    cube did not: issue 17, item 2). The grasp body is run through a closing, the contact the nominals are
+    for; its contact normals (unit vectors, piecewise constant per facet: a facet switch a sample apart
+    makes a jump) are not compared. Not covered: the first 20 ms of a body settling onto the table, whose
+    table force at rtol 1e-5 is 2.6 % off (1.5 mN on a 6 g body; 0.03 % at rtol 1e-8): CVode's accuracy in a
+    lightly damped oscillation, which the nominals do not change."""
+    fmu = current_fmu(name)
+    assert FMUModel.load(fmu).description.defaultExperiment.tolerance is None
+    if name.startswith("GraspBody"):
+        _check_cs_me(fmu, None, stem=name, closing=True)
+    else:
+        _check_cs_me(fmu, None, stem=name)
+
+
+def _check_cs_me(fmu, relative_tolerance, stem=None, closing=False):
+    stem = stem or fmu.stem
     model = FMUModel.load(fmu)
     outputs = [n for n in model.names("output")]
     inputs = _inputs(model)
     # grasp bodies are stiff (1000+ states): CVode needs short output intervals (it allows 500 steps
     # per interval); 20 ms of the body settling onto the table under gravity
-    t_end, dt = (0.02, 2e-4) if fmu.stem.startswith("GraspBody") else (0.3, 1e-3)
+    t_end, dt = (0.02, 2e-4) if stem.startswith("GraspBody") else (0.3, 1e-3)
+    if closing:
+        inputs, t_end, dt = _closing_inputs(model), 0.2, 1e-3
+        outputs = [n for n in outputs if not re.fullmatch(r"n\d[xyz]", n)]
     cs = simulate_cs(model, {}, inputs, t_end, dt, outputs=outputs)
-    me = simulate_me(model, {}, inputs, t_end, dt, outputs=outputs)
+    me = simulate_me(model, {}, inputs, t_end, dt, outputs=outputs, relative_tolerance=relative_tolerance)
     assert len(cs) == len(me)
     for name in outputs:
         a, b = cs[name].to_numpy(), me[name].to_numpy()
@@ -71,7 +125,7 @@ def test_cs_and_me_agree(fmu):
             assert np.mean(a[10:] != b[10:]) < 0.02, f"{name}: flags differ on more than 2 % of samples"
             continue
         # bodies: forces below 1 mN and motions below 1 mm are noise-level (weight ~0.1 N, size 80 mm)
-        floor = 1e-3 if fmu.stem.startswith("GraspBody") else 1e-12
+        floor = 1e-3 if stem.startswith("GraspBody") else 1e-12
         scale = max(np.ptp(a), np.abs(a).max(), floor)
         # compare after the first 10 ms: ME sees the inputs interpolated, CS zero-order held
         err = np.abs(a[10:] - b[10:]).max() / scale

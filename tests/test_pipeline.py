@@ -20,11 +20,7 @@ REPO = Path(__file__).resolve().parent.parent
 CUBE = REPO / "scenarios" / "cube.yaml"
 
 
-@pytest.fixture(scope="module")
-def cube_run(tmp_path_factory):
-    out = tmp_path_factory.mktemp("results")
-    code = main(["run", str(CUBE), "--out", str(out), "--quiet"])
-    return code, out / "cube"
+# cube_run (tests/conftest.py): `softgrasp run scenarios/cube.yaml` once per session -> (exit code, result folder)
 
 
 @pytest.fixture(scope="module")
@@ -194,3 +190,31 @@ def test_stages_are_callable_from_python():
     arm = P.plan_arm(scn, obj, hand)
     assert hand.ok and arm.trajectory.t[-1] > 0
     assert resolve(scn).body_parameters["E"] == pytest.approx(4.928e6)
+
+
+def test_without_the_compiler_a_new_body_stops_before_the_other_stages(tmp_path, capsys, monkeypatch):
+    """The runtime install has no Modelica compiler: a scenario whose body FMU is neither committed nor
+    cached stops right after the synthesis, in one line saying how to install the compiler, with nothing
+    written; the bundled cube (its committed FMU) passes the same check."""
+    from orchestrator.fmu import build as fmu_build
+    from orchestrator.run import pipeline as P
+
+    monkeypatch.setattr(fmu_build, "compiler_problem", lambda: "the Modelica compiler rumoca 0.9.20 is not installed: "
+                        + fmu_build.INSTALL_HINT)
+    monkeypatch.setenv("SOFTGRASP_CACHE", str(tmp_path / "empty-cache"))
+
+    def no_further(*_a, **_k):
+        raise AssertionError("a stage after the synthesis ran")
+
+    monkeypatch.setattr(P, "plan_hand", no_further)
+    path = tmp_path / "coarse.yaml"
+    path.write_text(CUBE.read_text().replace("name: cube", "name: cube-coarse").replace("nodes: 162", "nodes: 120"))
+    code = main(["run", str(path), "--out", str(tmp_path / "results"), "--quiet"])
+    err = capsys.readouterr().err.strip()
+    assert code == 2 and len(err.splitlines()) == 1, err
+    assert err.startswith(f"softgrasp run: error: {path}: the grasp body") and "pip install -e '.[build]'" in err
+    assert not (tmp_path / "results").exists() and not (tmp_path / "empty-cache" / "fmus").exists()
+    # the committed cube needs no build: the check passes without the compiler
+    run = resolve(load_scenario(CUBE))
+    obj = P.prepare_object(run)
+    P.check_body_fmu(run, obj, P.synthesize_grasp(run, obj))

@@ -24,6 +24,12 @@ def run(args) -> int:
     unknown = [m for m in args.models if m not in LIBRARY_MODELS]
     if unknown:
         raise InputError(f"unknown model {unknown[0]!r}; choose from {', '.join(LIBRARY_MODELS)}", field="models")
+    from ..errors import BuildError
+    from ..fmu.build import compiler_problem
+
+    problem = compiler_problem()
+    if problem is not None:  # before any work (the check compares against fresh builds too)
+        raise BuildError(f"cannot build FMUs here: {problem}")
     if args.check:
         files = stale_files()
         fmus = stale_fmus(args.models, opt=args.opt)

@@ -1,11 +1,15 @@
 """Build FMI 3.0 FMUs (Model Exchange + Co-Simulation) from Modelica with rumoca 0.9.20 and gcc.
 
 Pipeline per model: Modelica text -> rumoca ``fmi3`` codegen (C sources + modelDescription.xml) ->
+post-processing of rumoca's output (:mod:`orchestrator.fmu.postprocess`: DefaultExperiment, nominals,
+units, messages and parameter bounds in the FMU, a distinct modelIdentifier, descriptions) ->
 ``gcc`` shared library for x86_64-linux -> zip with ``sources/`` and ``sources/buildDescription.xml``
 so that the FMU stands alone (any C compiler rebuilds it from its sources, nothing refers to the
 building machine). Zips are deterministic: sorted entries, fixed timestamps and permissions, so a
 rebuild with the same toolchain gives the same bytes. Builds are cached by content hash
-(Modelica text, model name, generator and compiler versions, flags) under ``.cache/fmus/``.
+(Modelica text, model name, generator, post-processor and compiler versions, flags) under ``.cache/fmus/``.
+:func:`compiler_problem` says, without building, whether this machine can build at all (the runtime
+installs without the compiler: committed and cached FMUs need none).
 """
 
 from __future__ import annotations
@@ -24,11 +28,15 @@ from ..errors import BuildError
 from ..processes import die_with_parent
 from ..paths import cache_dir
 from ..files import atomic_file, copy_atomic, file_lock, scratch, write_atomic
+from .models import softgrasp_inputs
+from .postprocess import POSTPROCESS_VERSION, PostprocessError, postprocess
 
 RUMOCA_VERSION = "0.9.20"
 DEFAULT_OPT = "-O1"
 ZIP_DATE = (1980, 1, 1, 0, 0, 0)
 PLATFORM = "x86_64-linux"
+#: how to install the compiler (the `build` extra of pyproject.toml)
+INSTALL_HINT = "pip install -e '.[build]' (rumoca 0.9.20 builds from source with cargo, about 15 min the first time)"
 
 
 @dataclass(frozen=True)
@@ -64,9 +72,25 @@ def gcc_version() -> str:
         return "missing"
 
 
-def build_key(modelica: str, model: str, opt: str, generator_version: str) -> str:
+def compiler_problem() -> str | None:
+    """Why this machine cannot build FMUs (rumoca 0.9.20 and gcc are needed), or None if it can."""
+    if rumoca_version() != RUMOCA_VERSION:
+        have = "is not installed" if rumoca_version() == "missing" else f"{rumoca_version()} is installed"
+        return f"the Modelica compiler rumoca {RUMOCA_VERSION} {have}: {INSTALL_HINT}"
+    if gcc_version() == "missing":
+        return "gcc is not installed (the FMUs' C sources are compiled with it)"
+    return None
+
+
+def build_key(modelica: str, model: str, opt: str, generator_version: str, postprocessed: bool = True) -> str:
+    """The cache key of a build. It names the rumoca version a build needs (only RUMOCA_VERSION builds),
+    not the installed one, so a cached FMU is found without the compiler installed. A build without the
+    post-processor (``postprocessed=False``, as the FMUs committed before it were built) has the key it had
+    before the post-processor existed."""
     h = hashlib.sha256()
-    for part in (modelica, model, opt, generator_version, rumoca_version(), gcc_version(), PLATFORM):
+    parts = (modelica, model, opt, generator_version, RUMOCA_VERSION, *((POSTPROCESS_VERSION,) if postprocessed else ()),
+             gcc_version(), PLATFORM)
+    for part in parts:
         h.update(part.encode())
         h.update(b"\0")
     return h.hexdigest()
@@ -76,7 +100,7 @@ def _codegen(modelica_file: Path, model: str, outdir: Path) -> None:
     try:
         import rumoca
     except ImportError:
-        raise BuildError("rumoca is not installed: pip install 'rumoca==0.9.20' (see README)") from None
+        raise BuildError(f"the Modelica compiler rumoca {RUMOCA_VERSION} is not installed: {INSTALL_HINT}") from None
     if rumoca_version() != RUMOCA_VERSION:
         raise BuildError(f"rumoca {rumoca_version()} installed; only {RUMOCA_VERSION} has a working FMI 3.0 target")
     try:
@@ -165,7 +189,7 @@ def _cached_report(fmu: Path, meta: Path, model: str, key: str, opt: str) -> dic
 
 
 def build_fmu(modelica: str, model: str, out: Path | None, *, opt: str = DEFAULT_OPT, generator_version: str = "library",
-              cache_dir: Path | None = None) -> BuildReport:
+              cache_dir: Path | None = None, postprocessed: bool = True) -> BuildReport:
     """Build ``model`` (a class of the single-file package text ``modelica``) into the FMU ``out``
     (``out=None`` with a ``cache_dir``: the FMU is the cache entry itself, no copy).
 
@@ -173,15 +197,17 @@ def build_fmu(modelica: str, model: str, out: Path | None, *, opt: str = DEFAULT
     process builds a key at a time (a lock per key); the others wait and reuse its result. Every
     cache hit is checked (a readable archive with the recorded SHA-256); a bad entry is rebuilt.
     ``out`` and cache entries are written through temporary siblings and renamed into place.
+    ``postprocessed=False``: rumoca's output compiled as it is, without :mod:`orchestrator.fmu.postprocess`
+    (how the FMUs committed before the post-processor were built: the stale check reproduces them so).
     """
-    key = build_key(modelica, model, opt, generator_version)
+    key = build_key(modelica, model, opt, generator_version, postprocessed)
     mo_lines = modelica.count("\n")
     if out is None and cache_dir is None:
         raise ValueError("build_fmu needs an output path or a cache folder")
     if cache_dir is None:
         out = Path(out)
         with file_lock(_lock_path(out)):
-            c_lines, t_codegen, t_compile = _build(modelica, model, out, opt, generator_version)
+            c_lines, t_codegen, t_compile = _build(modelica, model, out, opt, generator_version, postprocessed)
         return BuildReport(model, out, key, False, mo_lines, c_lines, t_codegen, t_compile, opt)
     cached, meta = _cache_entry(Path(cache_dir), key, model)
     out = cached if out is None else Path(out)
@@ -189,7 +215,7 @@ def build_fmu(modelica: str, model: str, out: Path | None, *, opt: str = DEFAULT
         info = _cached_report(cached, meta, model, key, opt)
         fresh = info is None
         if fresh:
-            c_lines, t_codegen, t_compile = _build(modelica, model, cached, opt, generator_version)
+            c_lines, t_codegen, t_compile = _build(modelica, model, cached, opt, generator_version, postprocessed)
             info = {"model": model, "key": key, "modelica_lines": mo_lines, "c_lines": c_lines, "codegen_s": t_codegen,
                     "compile_s": t_compile, "opt": opt, "sha256": file_sha256(cached)}
             write_atomic(meta, json.dumps(info) + "\n")
@@ -201,13 +227,22 @@ def build_fmu(modelica: str, model: str, out: Path | None, *, opt: str = DEFAULT
     return BuildReport(model, out, key, True, info["modelica_lines"], info["c_lines"], 0.0, 0.0, opt)
 
 
+def cached_build(modelica: str, model: str, *, opt: str = DEFAULT_OPT, generator_version: str = "library",
+                 cache_dir: Path) -> Path | None:
+    """The FMU of a valid earlier build with this key in ``cache_dir`` (nothing is built), else None."""
+    key = build_key(modelica, model, opt, generator_version)
+    fmu, meta = _cache_entry(Path(cache_dir), key, model)
+    return fmu if _cached_report(fmu, meta, model, key, opt) is not None else None
+
+
 def _lock_path(out: Path) -> Path:
     """A lock for builds into ``out`` (beside the build cache, not in the output folder)."""
     digest = hashlib.sha256(str(Path(out).absolute()).encode()).hexdigest()[:16]
     return cache_dir() / "locks" / f"out-{digest}.lock"
 
 
-def _build(modelica: str, model: str, out: Path, opt: str, generator_version: str) -> tuple[int, float, float]:
+def _build(modelica: str, model: str, out: Path, opt: str, generator_version: str,
+           postprocessed: bool = True) -> tuple[int, float, float]:
     """Codegen + gcc + zip into ``out``; returns (C lines, codegen s, compile s)."""
     with scratch("build") as tmp:
         mo_file = tmp / "model.mo"
@@ -219,6 +254,11 @@ def _build(modelica: str, model: str, out: Path, opt: str, generator_version: st
         md = gen / "modelDescription.xml"
         if not md.exists():
             raise BuildError(f"rumoca wrote no modelDescription.xml for {model}")
+        if postprocessed:
+            try:
+                postprocess(gen, **softgrasp_inputs(model, modelica))
+            except PostprocessError as exc:
+                raise BuildError(f"post-processing rumoca's output for {model} failed: {exc}") from None
         ident = re.search(r'modelIdentifier="([^"]+)"', md.read_text()).group(1)
         sources = sorted((gen / "sources").glob("*.c"))
         c_lines = _count_lines(sorted((gen / "sources").glob("*.[ch]")))
@@ -234,10 +274,12 @@ def _build(modelica: str, model: str, out: Path, opt: str, generator_version: st
         # FMI 3.0 'extra/' folder, reverse-domain named: how this FMU was built (no machine paths)
         extra = gen / "extra" / "org.softgrasp"
         extra.mkdir(parents=True, exist_ok=True)
-        (extra / "build.json").write_text(json.dumps({
-            "model": model, "generator_version": generator_version, "rumoca": rumoca_version(),
-            "gcc": gcc_version(), "flags": opt, "platform": PLATFORM,
-            "source_sha256": hashlib.sha256(modelica.encode()).hexdigest()}, indent=2, sort_keys=True) + "\n")
+        record = {"model": model, "generator_version": generator_version, "rumoca": rumoca_version(),
+                  "gcc": gcc_version(), "flags": opt, "platform": PLATFORM,
+                  "source_sha256": hashlib.sha256(modelica.encode()).hexdigest()}
+        if postprocessed:  # absent: built before the post-processor (or without it)
+            record["postprocess"] = POSTPROCESS_VERSION
+        (extra / "build.json").write_text(json.dumps(record, indent=2, sort_keys=True) + "\n")
         _check_no_machine_paths(gen, tmp)
         out.parent.mkdir(parents=True, exist_ok=True)
         write_deterministic_zip(gen, out)

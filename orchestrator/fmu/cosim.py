@@ -285,9 +285,12 @@ def simulate_cs(model: FMUModel, parameters: Mapping[str, object], inputs: Calla
 
 
 def simulate_me(model: FMUModel, parameters: Mapping[str, object], inputs: Callable[[float], Mapping[str, float]] | None,
-                t_end: float, dt: float, *, outputs: list[str] | None = None, relative_tolerance: float = 1e-8,
+                t_end: float, dt: float, *, outputs: list[str] | None = None, relative_tolerance: float | None = 1e-8,
                 source: str | None = None) -> pd.DataFrame:
-    """Model Exchange with fmpy's CVode; inputs ``inputs(t)`` held over each interval ``dt`` as in CS."""
+    """Model Exchange with fmpy's CVode; inputs ``inputs(t)`` held over each interval ``dt`` as in CS.
+
+    ``relative_tolerance=None``: what an importer does by default, the DefaultExperiment's tolerance or
+    fmpy's 1e-5; fmpy's CVode sets absolute tolerances of rtol times each state's ``nominal``."""
     from fmpy import simulate_fmu
 
     params = model.check_parameters(parameters, source=source)

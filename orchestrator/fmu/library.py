@@ -16,7 +16,8 @@ from pathlib import Path
 from ..model import modelgen
 from ..files import scratch
 from ..paths import FMU_DIR, LIBRARY_DIR
-from .build import DEFAULT_OPT, BuildReport, build_fmu
+from .build import DEFAULT_OPT, BuildReport, build_fmu, build_info
+from .postprocess import POSTPROCESS_VERSION
 
 LIBRARY_MODELS = ("SingleContact", "CompressionTestCube", "CompressionTestCylinder")
 
@@ -126,6 +127,11 @@ def stale_fmus(models=LIBRARY_MODELS, *, opt: str = DEFAULT_OPT) -> dict[str, li
     """Rebuild ``models`` from ``modelica/`` into a temporary folder and compare with ``fmus/``.
 
     Returns model -> differing entries (or ["missing"]). Empty dict: ``fmus/`` is up to date.
+
+    A committed FMU is rebuilt as its build record says it was built: with the post-processor
+    (:mod:`orchestrator.fmu.postprocess`) if ``extra/org.softgrasp/build.json`` names its version (an older
+    version than this checkout's is reported as stale), without it if the record predates it; the
+    latter are up to date against ``modelica/`` and get the post-processing at the next ``softgrasp build-fmus``.
     """
     problems: dict[str, list[str]] = {}
     with scratch("stale") as tmp:
@@ -135,8 +141,13 @@ def stale_fmus(models=LIBRARY_MODELS, *, opt: str = DEFAULT_OPT) -> dict[str, li
             if not committed.exists():
                 problems[name] = ["missing"]
                 continue
+            recorded = build_info(committed).get("postprocess")
+            if recorded is not None and recorded != POSTPROCESS_VERSION:
+                problems[name] = [f"post-processor version {recorded} (this checkout: {POSTPROCESS_VERSION})"]
+                continue
             fresh = Path(tmp) / f"{name}.fmu"
-            build_fmu(text, f"SoftGrasp.{name}", fresh, opt=opt, generator_version=modelgen.GENERATOR_VERSION)
+            build_fmu(text, f"SoftGrasp.{name}", fresh, opt=opt, generator_version=modelgen.GENERATOR_VERSION,
+                      postprocessed=recorded is not None)
             diff = compare_fmus(committed, fresh)
             if diff:
                 problems[name] = diff

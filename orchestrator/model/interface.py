@@ -150,6 +150,13 @@ class Port:
     unit: str | None
     description: str
 
+    def members(self) -> list[tuple[str, int | None, str | None]]:
+        """(name, finger, axis) of every output of the family, in the order of :meth:`names` (finger
+        0-based; None where it does not apply)."""
+        fingers: list[int | None] = list(range(FINGERS)) if self.per in ("finger", "finger-axis") else [None]
+        axes: list[str | None] = list(AXES) if self.per in ("finger-axis", "axis") else [None]
+        return [(self.name(f, ax), f, ax) for f in fingers for ax in axes]
+
     def names(self) -> list[str]:
         if self.per == "finger":
             return [f"{self.stem}{f}" for f in range(FINGERS)]

@@ -27,6 +27,9 @@ from .network import Network, calibrate_alpha, lattice_box, square_to_disk
 
 GENERATOR_VERSION = "3"
 PI = "3.14159265358979323846"
+#: the ``experiment`` annotations of the generated models (they become the FMUs' DefaultExperiment)
+COMPRESSION_EXPERIMENT = "StartTime = 0, StopTime = 0.2, Interval = 0.001"
+GRASP_BODY_EXPERIMENT = "StartTime = 0, StopTime = 1, Interval = 0.001"
 
 
 @dataclass(frozen=True)
@@ -156,7 +159,7 @@ def compression_test_model(spec: Specimen, width: float = 0.04, height: float = 
     terms = [f"{num(X[i, 0])}*ux{i} + {num(X[i, 1])}*uy{i}" for i in range(N) if np.hypot(X[i, 0], X[i, 1]) > 1e-12]
     den = sum(X[i, 0] ** 2 + X[i, 1] ** 2 for i in range(N))
     w.eq("lateralStrain", f"({' + '.join(terms)})/({lit(den)}*w)")
-    return w.text(experiment="StartTime = 0, StopTime = 0.2, Interval = 0.001", info=(
+    return w.text(experiment=COMPRESSION_EXPERIMENT, info=(
         f"<p>A {spec.shape} specimen of the mass-spring foam ({N} nodes, {E} edge springs on a {spec.cells[0]}x"
         f"{spec.cells[1]}x{spec.cells[2]} lattice of Kuhn tetrahedra{', mapped onto a disk' if spec.shape == 'cylinder' else ''}) "
         "between rigid frictionless platens. The bottom nodes rest on the fixed platen (z fixed, x and y free), the top "
@@ -264,7 +267,7 @@ def grasp_body_model(spec: GraspBodySpec) -> str:
     _emit_springs(b)
     _emit_node_dynamics(b)
     _emit_object_outputs(b)
-    return b.w.text(experiment="StartTime = 0, StopTime = 1, Interval = 0.001", info=(
+    return b.w.text(experiment=GRASP_BODY_EXPERIMENT, info=(
         f"<p>A tetrahedral mass-spring body ({len(b.X)} nodes, {len(b.net.edges)} edge springs) on a table, grasped by three "
         "rigid hemispherical fingertips whose centres follow the inputs <code>c{f}{x,y,z}Ref</code> through a critically "
         "damped filter. Each fingertip contacts the surface facets near its closing path; the facet penetrations feed the "

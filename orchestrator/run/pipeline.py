@@ -45,12 +45,12 @@ from typing import Callable
 
 import numpy as np
 
-from ..errors import InputError
+from ..errors import BuildError, InputError
 from .resolve import RunOptions, resolve
 from .scenario import STAGES, Scenario, load_scenario
 
 __all__ = ["ObjectModel", "Grasp", "ArmPlan", "ClosingStage", "RunReport", "prepare_object", "synthesize_grasp",
-           "plan_hand", "plan_arm", "run_closing", "run_execution_stage", "run_scenario", "run_file", "check_execution",
+           "plan_hand", "plan_arm", "check_body_fmu", "run_closing", "run_execution_stage", "run_scenario", "run_file", "check_execution",
            "RESULT_FILES", "EXECUTION_FILES", "ROBUSTNESS_FILES"]
 
 #: Files of a complete result (closing runs); partial runs (stop_after) write the first ones only.
@@ -267,6 +267,30 @@ def run_closing(run: RunOptions | Scenario, obj: ObjectModel, syn, grasp, *, pro
     return ClosingStage(fmu, contacts, result, paths, build_s, path_depth)
 
 
+def check_body_fmu(run: RunOptions | Scenario, obj: ObjectModel, syn) -> None:
+    """Refuse, right after the synthesis (the body depends on the mesh and the contacts) and before the
+    other stages, a closing whose body FMU needs a build on a machine that cannot build: a one-line
+    :class:`BuildError` saying how to install the compiler. Committed and cached FMUs need none; the
+    check builds nothing (about a second) and runs only when the compiler is missing."""
+    from ..fmu.build import compiler_problem
+
+    problem = compiler_problem()
+    if problem is None:
+        return
+    from ..grasp.liftable import GraspContacts
+    from ..sim.body import CalibrationError, needs_build
+
+    run = _options(run)
+    try:
+        missing = needs_build(obj.mesh, GraspContacts(syn.points, syn.normals), R=run.fingertip_radius, options=run.closing)
+    except CalibrationError as exc:
+        raise run.error(str(exc), "object.mesh" if run.object.mesh_file else "object") from None
+    if missing:
+        where = f"{run.source}: " if run.source else ""
+        raise BuildError(f"{where}the grasp body of this object and grasp is not a committed FMU (fmus/) nor in "
+                         f"the build cache, so the closing needs a build, and {problem}; nothing was written")
+
+
 # -------------------------------------------------------------------------------------- execution
 
 def check_execution(run: RunOptions | Scenario) -> None:
@@ -353,6 +377,8 @@ def run_scenario(scn: RunOptions | Scenario, out_root: str | Path | None = None,
         timed("execution_check", check_execution, run)  # the controller's design, before any stage
     obj = timed("mesh", prepare_object, run)
     syn = timed("synthesis", synthesize_grasp, run, obj)
+    if last >= 3:
+        check_body_fmu(run, obj, syn)  # before the other stages: a body to build needs the compiler
     stages: dict = {"object": obj, "synthesis": syn}
     grasp = plan = clo = None
     if last >= 1:

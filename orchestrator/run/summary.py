@@ -87,7 +87,8 @@ def build_summary(run: RunOptions, obj, syn, grasp, plan, clo, timings, status, 
         s["closing"] = {
             "fmu": {"file": clo.fmu.path.name, "sha256": file_sha256(clo.fmu.path), "model": clo.fmu.model_name,
                     "source_key": clo.fmu.key, "reused": bool(clo.fmu.cached)},
-            "parameters_SI": dict(run.body_parameters),
+            # every parameter the closing set on the FMU (material, numerics, the fingertips' initial centres)
+            "parameters_SI": dict(r.parameters) or dict(run.body_parameters),
             "paths": scn.simulation.paths,
             "hand_path_depth_mm": None if clo.path_depth is None else clo.path_depth * 1e3,
             "thresholds_N": [float(v) for v in r.thresholds],

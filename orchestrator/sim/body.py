@@ -20,7 +20,7 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import SoftGraspError
-from ..fmu.build import build_fmu, build_info, valid_fmu_file
+from ..fmu.build import build_fmu, build_info, cached_build, valid_fmu_file
 from ..fmu.cosim import CoSimulation, FMUModel
 from ..fmu.library import functions_text
 from ..grasp.liftable import GraspContacts, paper_grasp
@@ -170,6 +170,22 @@ def body_fmu(mesh, contacts: GraspContacts, *, R: float = 0.01, options: Closing
                        generator_version=modelgen.GENERATOR_VERSION,
                        cache_dir=cache_dir if cache_dir is not None else default_cache() / "fmus")
     return result(report.fmu, report.key, report.cached, report.codegen_s, report.compile_s)
+
+
+def needs_build(mesh, contacts: GraspContacts, *, R: float = 0.01, options: ClosingOptions = ClosingOptions(),
+                cache_dir: Path | None = None, opt: str = "-O1") -> bool:
+    """Whether :func:`body_fmu` would have to build this body: no committed FMU in ``fmus/`` from the same
+    Modelica text and no valid cached build (the same look-ups as :func:`body_fmu`, nothing is built).
+    About a second and no compiler needed: the runtime install can tell before any work (issue 17)."""
+    spec, _shift = body_spec(mesh, contacts, R=R, gap=options.approach_gap, max_depth=options.max_depth)
+    modelica = body_modelica(spec)
+    digest = hashlib.sha256(modelica.encode()).hexdigest()
+    for committed in sorted(FMU_DIR.glob("*.fmu")):
+        if build_info(committed).get("source_sha256") == digest and valid_fmu_file(committed):
+            return False
+    cache = cache_dir if cache_dir is not None else default_cache() / "fmus"
+    return cached_build(modelica, f"SoftGrasp.{spec.model_name}", opt=opt, generator_version=modelgen.GENERATOR_VERSION,
+                        cache_dir=cache) is None
 
 
 def body_modelica(spec: modelgen.GraspBodySpec) -> str:

@@ -65,6 +65,7 @@ class ClosingResult:
     com_drop: float                   # m, drop of the COM relative to the fingertips during the lift
     trace: pd.DataFrame = field(repr=False)
     residuals: dict = field(default_factory=dict)
+    parameters: dict = field(default_factory=dict)  # every FMU parameter the closing set (SI), fingertip starts included
 
 
 class _Paths:
@@ -154,16 +155,17 @@ def close_grasp(fmu: BodyFMU, contacts: GraspContacts, parameters: dict, options
         trace_close = body.trace()
         thresholds, tangential = body.fingers(vals, "fn"), body.fingers(vals, "ft")
         residuals = _equilibrium(trace_close.iloc[-window_n:], weight, fmu.radius, o)[1]
+        fmu_parameters = dict(body.sim.parameters)
         if eq_time is None:
             trace_close["phase"] = "close"
             return ClosingResult(thresholds, tangential, False, None, st.touch_t, False,
                                  f"no static equilibrium within {o.end_time:g} s (phase {st.phase}; residuals {residuals})",
-                                 np.full(3, np.nan), float("nan"), trace_close, residuals)
+                                 np.full(3, np.nan), float("nan"), trace_close, residuals, fmu_parameters)
         lift = _lift_check(body, vals, window_n, o)
     lift.trace["phase"] = np.where(lift.trace.time <= eq_time + 1e-12, "close", "lift")
     stable, reason = lift.verdict(o)
     return ClosingResult(thresholds, tangential, True, eq_time, st.touch_t, stable, reason, lift.slip, lift.drop,
-                         lift.trace, residuals)
+                         lift.trace, residuals, fmu_parameters)
 
 
 def _iterative_closing(body: GraspBody, track: _Paths, weight: float, mu: float, R: float, radius: float,

@@ -1,7 +1,7 @@
 /*
  * fmi3_host: a minimal FMI 3.0 Co-Simulation importer, independent of fmpy.
  *
- * Used by tests/test_c_host.py to cross-check fmpy (orchestrator.cosim.CoSimulation) on the
+ * Used by tests/test_c_host.py to cross-check fmpy (orchestrator.fmu.cosim.CoSimulation) on the
  * committed FMUs. It loads the binary of an *extracted* FMU with dlopen, resolves the FMI 3.0
  * functions by name, runs one job file and writes CSV to stdout.
  *
