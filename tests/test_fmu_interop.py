@@ -222,13 +222,13 @@ def test_identifiers_and_tokens_are_distinct(extracted):
     roots = [md_root(extracted(n)) for n in ALL]
     assert len({r.find("CoSimulation").get("modelIdentifier") for r in roots}) == len(ALL)
     assert len({r.get("instantiationToken") for r in roots}) == len(ALL)
-    # the three paper bodies, all of class GraspBody, get three identifiers at their next build (their
-    # source hashes), none equal to a test build's
+    # the three paper bodies, all of class GraspBody, have three identifiers (their source hashes; those
+    # built before the post-processor get them at their next build), none equal to the small test body's
     from orchestrator.fmu.build import build_info
 
     paper = {model_identifier_for("SoftGrasp.GraspBody", digest=build_info(FMUS / f"{n}.fmu")["source_sha256"])
              for n in PAPER_BODIES}
-    assert len(paper) == 3 and not paper & {r.find("CoSimulation").get("modelIdentifier") for r in roots}
+    assert len(paper) == 3 and md_root(extracted("GraspBodySmall")).find("CoSimulation").get("modelIdentifier") not in paper
 
 
 @pytest.mark.parametrize("name", ALL)
