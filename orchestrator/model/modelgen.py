@@ -40,6 +40,9 @@ PI = "3.14159265358979323846"
 #: J below this is taken as this in the law (a dynamic step that nearly inverts a tetrahedron
 #: gets the barrier's large restoring force instead of a NaN)
 J_FLOOR = 1e-6
+#: the ``experiment`` annotations of the generated models (they become the FMUs' DefaultExperiment)
+COMPRESSION_EXPERIMENT = "StartTime = 0, StopTime = 0.2, Interval = 0.001"
+GRASP_BODY_EXPERIMENT = "StartTime = 0, StopTime = 1, Interval = 0.001"
 
 
 # ----------------------------------------------------------------------------- the body law
@@ -346,7 +349,7 @@ def compression_test_model(spec: Specimen) -> str:
     terms = [f"{num(X[i, 0] - cx)}*ux{i} + {num(X[i, 1] - cy)}*uy{i}" for i in mid if free[(i, 0)]]
     den = sum((X[i, 0] - cx) ** 2 + (X[i, 1] - cy) ** 2 for i in mid if free[(i, 0)])
     w.eq("lateralStrain", f"({' + '.join(terms)})/{lit(den)}" if terms else "0")
-    return w.text(experiment="StartTime = 0, StopTime = 0.2, Interval = 0.001", info=(
+    return w.text(experiment=COMPRESSION_EXPERIMENT, info=(
         f"<p>A {spec.shape} specimen ({spec.width * 1e3:g} mm x {spec.height * 1e3:g} mm, {N} nodes, "
         f"{len(spec.tets)} tetrahedra of a gmsh mesh) between rigid {'bonded' if spec.bonded else 'frictionless'} "
         "platens. The bottom nodes rest on the fixed platen, the top nodes follow the upper platen, whose displacement "
@@ -463,7 +466,7 @@ def grasp_body_model(spec: GraspBodySpec) -> str:
     b.law.emit(b.node_terms, "cScale", b.vol, b.net.edge_volume)
     _emit_node_dynamics(b)
     _emit_object_outputs(b)
-    return b.w.text(experiment="StartTime = 0, StopTime = 1, Interval = 0.001", info=(
+    return b.w.text(experiment=GRASP_BODY_EXPERIMENT, info=(
         f"<p>A tetrahedral deformable body ({len(b.X)} nodes, {len(spec.tets)} tetrahedra, law "
         f"{type(spec.law).__name__}) on a table, grasped by three rigid hemispherical fingertips whose centres follow "
         "the inputs <code>c{f}{x,y,z}Ref</code> through a critically damped filter. Each fingertip contacts the surface "

@@ -98,6 +98,7 @@ class ClosingResult:
     # table height m),
     # table frame of the body FMU (rest nodes: BodyFMU.rest_nodes)
     snapshots: list = field(default_factory=list, repr=False)
+    parameters: dict = field(default_factory=dict)  # every FMU parameter the closing set (SI), fingertip starts included
 
 
 def closing_duration(advance: np.ndarray, o: ClosingOptions) -> float:
@@ -279,12 +280,13 @@ def close_grasp(fmu: BodyFMU, contacts: GraspContacts, parameters: dict, options
                       finger_advance=st.s.copy(), path=track.kind, threshold_counts=track.counts(st.s),
                       touch_counts=None if None in st.s_touch else track.counts(np.array(st.s_touch, float)),
                       snapshots=st.snapshots)
+        fmu_parameters = dict(body.sim.parameters)
         if eq_time is None:
             trace_close["phase"] = "close"
             return ClosingResult(thresholds, tangential, False, None, st.touch_t, False,
                                  f"no static equilibrium within {o.end_time:g} s of pseudo-time (phase {st.phase}; "
                                  f"residuals {residuals})", np.full(3, np.nan), float("nan"), trace_close, residuals,
-                                 **common, stats=_stats(body, t0, cpu0, o))
+                                 **common, stats=_stats(body, t0, cpu0, o), parameters=fmu_parameters)
         lift = _lift_check(body, vals, window_n, o)
         if snapshots:
             st.snapshots.append(("lift", node_displacements(body, snapshots), track.centres(st.s), -o.lift_drop))
@@ -292,7 +294,8 @@ def close_grasp(fmu: BodyFMU, contacts: GraspContacts, parameters: dict, options
     lift.trace["phase"] = np.where(lift.trace.time <= eq_time + 1e-12, "close", "lift")
     stable, reason = lift.verdict(o)
     return ClosingResult(thresholds, tangential, True, eq_time, st.touch_t, stable, reason, lift.slip, lift.drop,
-                         lift.trace, residuals, **common, closing_duration=closing_duration(st.s, o), stats=stats)
+                         lift.trace, residuals, **common, closing_duration=closing_duration(st.s, o), stats=stats,
+                         parameters=fmu_parameters)
 
 
 def _stats(body: GraspBody, t0: float, cpu0: float, o: ClosingOptions) -> dict:
