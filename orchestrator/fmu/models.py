@@ -21,7 +21,8 @@ import hashlib
 import re
 from typing import Callable
 
-from ..model.interface import COMPRESSION_PARAMETERS, GRASP_BODY_OUTPUTS, GRASP_BODY_PARAMETERS, Port, Variable
+from ..model.interface import COMPRESSION_PARAMETERS, GRASP_BODY_OUTPUTS, GRASP_BODY_PARAMETERS, Port, Variable, law_parameters
+from ..model.material import LAWS
 from .postprocess import PostprocessError, VariableInfo
 
 __all__ = ["experiment_annotation", "model_identifier_for", "output_description", "softgrasp_exclusive", "softgrasp_inputs"]
@@ -193,6 +194,28 @@ def _declared(variables: tuple[Variable, ...], **extra: VariableInfo) -> dict[st
     return out
 
 
+def _law_variables() -> tuple[Variable, ...]:
+    """The run-time parameters of every body law (a model declares those of its own law)."""
+    out: dict[str, Variable] = {}
+    for cls in LAWS.values():
+        for v in law_parameters(cls()):
+            out.setdefault(v.name, v)
+    return tuple(out.values())
+
+
+#: the body law's locals kept in the FMUs: the law's derived moduli and the elastic node forces
+#: (``fs{x,y,z}{i}``: -dE/dx of the tetrahedra on node i, N; what a test or another tool compares)
+_LAW_LOCALS = {
+    "mu0": VariableInfo(description="Initial shear modulus E/(2(1 + nu))"),
+    "lame": VariableInfo(description="Initial Lame constant E nu/((1 + nu)(1 - 2 nu))"),
+    "kBulk": VariableInfo(description="Initial bulk modulus E/(3(1 - 2 nu))"),
+    "betaFoam": VariableInfo(description="Hyperfoam's beta = nu/(1 - 2 nu)"),
+    "w1c": VariableInfo(description="dW/dI1, a constant of this law"),
+}
+_NODE_FORCE = (r"fs([xyz])(\d+)", VariableInfo(nominal=1.0, description="Elastic force of the body law on node {1} along {0}"))
+_node_force = re.compile(_NODE_FORCE[0])
+
+
 def _single_contact() -> Table:
     """SingleContact (hand-written Modelica, not generated: its declarations are the source). Scales of the
     press-and-slide: depth 0.5 mm, slide 2 mm, filter 200 Hz."""
@@ -219,19 +242,22 @@ def _single_contact() -> Table:
 def _compression_test() -> Table:
     """The generated compression tests: parameters from the interface; the platen's and the specimen's scales
     (8 mm of a 40 mm specimen, forces of tens of newtons)."""
-    v = _declared(COMPRESSION_PARAMETERS, w=VariableInfo(display_unit="mm"), h=VariableInfo(display_unit="mm"))
+    v = _declared(_law_variables() + COMPRESSION_PARAMETERS, E=VariableInfo(display_unit="MPa"))
+    v.update(_LAW_LOCALS)
     v.update({
         "platen": VariableInfo(nominal=1e-3), "platenRate": VariableInfo(nominal=1e-2),
         "displacement": VariableInfo(nominal=1e-3), "velocity": VariableInfo(nominal=1e-2), "force": VariableInfo(nominal=10.0),
         "stress": VariableInfo(display_unit="kPa", nominal=1e4), "strain": VariableInfo(display_unit="%"),
         "lateralStrain": VariableInfo(display_unit="%"),
-        "area": VariableInfo(), "vs": VariableInfo(), "ms": VariableInfo(), "fTop": VariableInfo(),
+        "rhoNum": VariableInfo(description="Numerical node density E/cWave^2 of the quasi-static test"),
+        "d": VariableInfo(), "fTop": VariableInfo(),
     })
     p = [
         (r"u([xyz])(\d+)", VariableInfo(nominal=1e-3, description="Displacement of node {1} along {0} (state)")),
         (r"v([xyz])(\d+)", VariableInfo(nominal=1e-2, description="Velocity of node {1} along {0} (state)")),
+        _NODE_FORCE,
     ]
-    return v, p, lambda name: False
+    return v, p, lambda name: bool(_node_force.fullmatch(name))
 
 
 #: nominal values of the grasp body's outputs, per port family of the interface (physical scales: forces
@@ -271,7 +297,8 @@ def _finger(text: str, **info) -> Callable[[re.Match], VariableInfo]:
 def _grasp_body() -> Table:
     """The generated grasp bodies: parameters and outputs from the interface; the generator's internal
     states, derived quantities and per-finger locals with their scales."""
-    v = _declared(GRASP_BODY_PARAMETERS, E1=VariableInfo(display_unit="GPa"))
+    v = _declared(_law_variables() + GRASP_BODY_PARAMETERS, E1=VariableInfo(display_unit="GPa"), E=VariableInfo(display_unit="MPa"))
+    v.update(_LAW_LOCALS)
     unknown = set(_BODY_OUTPUT_NOMINALS) - set(GRASP_BODY_OUTPUTS)
     if unknown:
         raise KeyError(f"nominals for outputs the interface does not declare: {sorted(unknown)}")
@@ -285,7 +312,6 @@ def _grasp_body() -> Table:
                                       "which FMI base units cannot express"),
         "C": VariableInfo(description="Contact damping (eq. 8)"),
         "omega": VariableInfo(description="Angular cut-off frequency of the fingertip filter, 2*pi*fCrit"),
-        "kScale": VariableInfo(description="Edge stiffness scale, k_e = kScale*V_e/L0_e^2"),
         "cScale": VariableInfo(unit="N.s/m3", description="Edge damping scale, c_e = cScale*sqrt(V_e/L0_e^2*(V_i + V_j)/4)"),
     })
     p = [
@@ -303,8 +329,9 @@ def _grasp_body() -> Table:
         (r"wr(\d)([xyz])", _finger("Rate of the tangential deformation of contact {f}, {ax}")),
         (r"wn(\d)", _finger("Magnitude of the tangential deformation of contact {f}")),
     ]
+    p.append(_NODE_FORCE)
     finger_level = re.compile(r"F\dW|(?:vs|vt|tr|wr)\d[xyz]|wn\d")
-    return v, p, lambda name: bool(finger_level.fullmatch(name))
+    return v, p, lambda name: bool(finger_level.fullmatch(name) or _node_force.fullmatch(name))
 
 
 def softgrasp_inputs(model: str, modelica: str) -> dict:

@@ -79,7 +79,7 @@ __all__ = [
 
 #: changes whenever the output of :func:`postprocess` changes for the same input, and whenever the SoftGrasp
 #: tables of :mod:`orchestrator.fmu.models` change (part of the build cache key and of each FMU's build record)
-POSTPROCESS_VERSION = "2"
+POSTPROCESS_VERSION = "3"
 
 
 class PostprocessError(RuntimeError):
