@@ -88,7 +88,9 @@ def test_the_plan_is_an_annotation(result, package):
     assert [f.get("output") for f in fingers] == outputs("fn")
     by_hand = {int(f.get("handFinger")): float(f.get("value")) for f in fingers}
     assert [by_hand[k] for k in (1, 2, 3)] == summary["closing"]["thresholds_by_hand_finger_N"]
-    assert plan.get("stable") == "true" and float(plan.get("equilibriumTime")) == summary["closing"]["equilibrium_time_s"]
+    assert plan.get("stable") == "true"
+    pseudo = summary["closing"]["equilibrium_pseudo_time_s"]  # None on the quasi-static path (no time)
+    assert (plan.get("equilibriumTime") is None) if pseudo is None else float(plan.get("equilibriumTime")) == pseudo
     assert plan.get("inputsSha256") == summary["inputs_sha256"]
 
 
@@ -136,7 +138,7 @@ def _bad(tmp_path, result, edit):
     (lambda s: s.pop("closing"), "summary.json: closing: no closing in this result"),
     (lambda s: s["closing"]["fmu"].update(sha256="0" * 64), "summary.json: closing.fmu.sha256: no FMU"),
     (lambda s: s["closing"]["parameters_SI"].update(E="soft"), "summary.json: closing.parameters_SI.E: must be a finite number"),
-    (lambda s: s["closing"]["parameters_SI"].update(nu=0.7), "summary.json: closing.parameters_SI.nu: must be < 0.5"),
+    (lambda s: s["closing"]["parameters_SI"].update(nu=0.7), "summary.json: closing.parameters_SI.nu: must be <= 0.495, got 0.7"),
     (lambda s: s["closing"].pop("thresholds_N"), "summary.json: closing.thresholds_N: missing"),
 ])
 def test_bad_results_are_refused_in_one_line(result, tmp_path, capsys, edit, expected):

@@ -31,6 +31,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from orchestrator.model.material import NeoHookean
 from orchestrator.fmu.build import PLATFORM
 from orchestrator.fmu.cosim import FMUModel, simulate_cs, simulate_me
 from orchestrator.fmu.library import LIBRARY_MODELS, flatten_library
@@ -143,9 +144,11 @@ def test_states_have_nominals_and_the_interface_has_descriptions(extracted, name
 
 def _interface_entries(name: str) -> dict[str, tuple[str, str, float | None, float | None]]:
     """name -> (unit, description, min, max) as orchestrator.model.interface declares them."""
+    from orchestrator.fmu.library import LIBRARY_SPECIMENS
+
     out = {}
-    if name.startswith("GraspBody"):
-        for v in interface.GRASP_BODY_PARAMETERS:
+    if name.startswith("GraspBody"):  # the committed and test-built bodies have the default law
+        for v in interface.law_parameters(NeoHookean()) + interface.GRASP_BODY_PARAMETERS:
             out[v.name] = (v.unit, v.description, v.min, v.max)
         for port in interface.GRASP_BODY_OUTPUTS.values():
             for n, f, ax in port.members():
@@ -153,7 +156,7 @@ def _interface_entries(name: str) -> dict[str, tuple[str, str, float | None, flo
                 assert port.doc(f, ax).lower() in doc.lower() and (ax is None or ax in doc), (n, doc)
                 out[n] = (port.unit, doc, None, None)
     elif name.startswith("CompressionTest"):
-        for v in interface.COMPRESSION_PARAMETERS:
+        for v in interface.law_parameters(LIBRARY_SPECIMENS[name][3]) + interface.COMPRESSION_PARAMETERS:
             out[v.name] = (v.unit, v.description, v.min, v.max)
     return out
 
@@ -175,7 +178,8 @@ def test_parameters_and_ports_are_those_of_the_interface(extracted, name):
         inputs = {n for n, v in vs.items() if v["causality"] == "input"}
         assert inputs == {interface.TABLE_HEIGHT, *interface.fingertip_commands()}
         starts = {interface.fingertip_start(f, ax) for f in range(3) for ax in interface.AXES}
-        assert {n for n, v in vs.items() if v["causality"] == "parameter"} == {v.name for v in interface.GRASP_BODY_PARAMETERS} | starts
+        assert {n for n, v in vs.items() if v["causality"] == "parameter"} == {
+            v.name for v in interface.law_parameters(NeoHookean()) + interface.GRASP_BODY_PARAMETERS} | starts
 
 
 @pytest.mark.parametrize("name", ALL)
@@ -251,9 +255,9 @@ def test_internals_are_hidden_and_the_structure_is_consistent(extracted, name):
     assert not [n for n in names if re.fullmatch(r"(L|t|k|L0_)\d+|fe[xyz]\d+|f\dt\d+\w+|tp\d+|tpr\d+|tn\d+", n)]
     by_vr = {int(v["valueReference"]): v for v in vs}
     n_states = sum(1 for v in vs if "derivative" in v)
-    for v in vs:  # every local left is a state, a derivative or a named quantity (no numbered internals)
+    for v in vs:  # every local left is a state, a derivative, a named quantity or a node's elastic force fs{ax}{i}
         if v["causality"] == "local" and "derivative" not in v and int(v["valueReference"]) >= n_states:
-            assert not re.search(r"\d{2,}", v["name"]), v["name"]
+            assert re.fullmatch(r"fs[xyz]\d+", v["name"]) or not re.search(r"\d{2,}", v["name"]), v["name"]
     declared = 0
     for el in root.find("ModelStructure"):
         assert int(el.get("valueReference")) in by_vr
@@ -291,9 +295,9 @@ def _instance(fmu: Path, kind: str, messages: list):
     ("SingleContact", "R", 0.0, "fmi3SetFloat64: R = 0 m refused: must be > 0 m"),
     ("SingleContact", "nu2", 0.5, "fmi3SetFloat64: nu2 = 0.5 refused: must be in [-1, 0.5)"),
     ("SingleContact", "E1", float("nan"), "fmi3SetFloat64: E1 = nan Pa refused: must be > 0 Pa"),
-    ("GraspBodySmall", "nu", 0.5, "fmi3SetFloat64: nu = 0.5 refused: must be in [-1, 0.5)"),
+    ("GraspBodySmall", "nu", 0.5, "fmi3SetFloat64: nu = 0.5 refused: must be in [0, 0.495]"),
     ("GraspBodySmall", "massScale", 0.5, "fmi3SetFloat64: massScale = 0.5 refused: must be >= 1"),
-    ("CompressionTestCube", "E", 0.0, "fmi3SetFloat64: E = 0 Pa refused: must be > 0 Pa"),
+    ("CompressionTestCube", "E", 0.0, "fmi3SetFloat64: E = 0 Pa refused: must be in [1, 100000000000] Pa"),
 ])
 def test_the_fmu_refuses_out_of_range_parameters_with_a_message(current_fmu, kind, name, param, value, expected):
     messages: list = []

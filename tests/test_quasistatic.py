@@ -211,7 +211,7 @@ def test_contact_mirror_matches_the_fmu_geometry_and_surface_velocity(cube_stati
 
 def test_coloured_jacobian_matches_directional_differences(cube_static):
     mesh, contacts, fmu, r = cube_static
-    body = _static_body(fmu, contacts, mesh, ct=0.0)
+    body = _static_body(fmu, contacts, mesh, ct=qsm.STATIC_CT)
     try:
         st = r.states["closing"]
         body.u, body.w, body.c, body.z_table, body.on = st["u"], st["w"], st["c"], st["z_table"], np.ones(3, bool)

@@ -123,10 +123,15 @@ class FMUModel:
             value = to_unit(raw, var.unit, name=name, source=source)
             if not math.isfinite(value):
                 raise InputError(f"must be finite, got {value}", source=source, field=name)
-            if var.min is not None and (value < var.min or (var.min == 0 and value == 0 and var.unit not in ("", "1"))):
-                raise InputError(f"must be > {var.min:g} {var.unit}, got {value:g}", source=source, field=name)
-            if var.max is not None and (value > var.max or (var.max == 0.5 and value >= 0.5)):
-                raise InputError(f"must be < {var.max:g} {var.unit}, got {value:g}", source=source, field=name)
+            unit = "" if var.unit in (None, "", "1") else f" {var.unit}"
+            if var.min is not None and var.min == 0 and value == 0 and unit:
+                raise InputError(f"must be > 0{unit}, got {value:g}", source=source, field=name)
+            if var.min is not None and value < var.min:
+                raise InputError(f"must be >= {var.min:g}{unit}, got {value:g}", source=source, field=name)
+            if var.max is not None and var.max == 0.5 and value >= 0.5:
+                raise InputError(f"must be < 0.5{unit}, got {value:g}", source=source, field=name)
+            if var.max is not None and value > var.max:
+                raise InputError(f"must be <= {var.max:g}{unit}, got {value:g}", source=source, field=name)
             checked[name] = value
         return checked
 

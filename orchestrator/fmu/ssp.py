@@ -265,7 +265,7 @@ def read_result(result_dir: str | Path, *, fmu: str | Path | None = None) -> Exp
     hand = {int(a) - 1: k + 1 for k, a in enumerate(assignment) if isinstance(a, int)}
     plan = Plan(thresholds=tuple(float(v) for v in thresholds),
                 hand_fingers=tuple(hand[f] for f in range(len(thresholds))) if len(hand) == len(thresholds) else (),
-                equilibrium_time=c.get("equilibrium_time_s"), stable=c.get("stable"), reason=str(c.get("reason", "")),
+                equilibrium_time=c.get("equilibrium_pseudo_time_s", c.get("equilibrium_time_s")), stable=c.get("stable"), reason=str(c.get("reason", "")),
                 scenario=str(info.get("scenario", "")), inputs_sha256=str(info.get("inputs_sha256", "")))
     name = str(info.get("scenario") or res.name)
     notes = []

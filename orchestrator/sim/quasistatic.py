@@ -35,7 +35,9 @@ tangent plane (the model's ``(w.n) n / tauRelax`` term keeps ``w`` tangent); a c
 in the step counts the surface's motion only. The FMU evaluates the stick force ``-kt*w_trial`` and
 saturates it at ``mu*fn`` itself (its ``scale`` factor), so the residual is the return-mapped force
 for any trial: stick or slip is decided per contact by the model's own test. The static instance
-sets ``ct = 0``: at ``v = 0`` the damper ``ct*wr`` only acts on inconsistent trial states. After
+sets ``ct`` to :data:`STATIC_CT` (1e-12 N s/m, effectively 0: the FMU refuses ct <= 0, the interface's
+convention for a coefficient with a unit): at ``v = 0`` the damper ``ct*wr`` only acts on inconsistent
+trial states, and 1e-12 N s/m of it is far below the residual tolerance. After
 convergence the stored state is ``w = w_trial`` when ``kt|w_trial| <= mu*fn`` (stick), else ``w`` on
 the cone along ``w_trial`` (slip, slip length ``|w_trial| - |w|``); out of contact ``w = 0`` (the
 model's reset). Such a state has ``der(w) = 0`` in the dynamic model too (checked with the dynamic
@@ -104,6 +106,10 @@ __all__ = ["NewtonFailure", "QuasiStaticResult", "close_quasistatic", "static_re
 
 log = logging.getLogger(__name__)
 
+
+
+#: stick damping of the static instance, N s/m: effectively zero (the FMU's bound ct > 0 refuses 0)
+STATIC_CT = 1e-12
 
 class NewtonFailure(SoftGraspError):
     """No static equilibrium was found for a load step (after sub-stepping the load)."""
@@ -377,8 +383,11 @@ class _StaticBody:
             raise SoftGraspError(f"{fmu.path.name}: the mesh does not match the FMU (centre of mass)")
         self.mass3 = self._node_masses()
         self.mirror = _ContactMirror(mesh.surface_faces, fmu.candidates, self.R, p["deltaRamp"])
+        # the facet weights are locals a post-processed FMU does not list (issue 17): there the
+        # candidates are those of the source the FMU was found by (body_fmu matches its hash)
+        facet_locals = any(re.fullmatch(r"f\dt\d+w", name) for name in me.vr)
         for f, cands in enumerate(fmu.candidates):
-            if cands and f"f{f}t{cands[0]}w" not in me.vr:
+            if facet_locals and cands and f"f{f}t{cands[0]}w" not in me.vr:
                 raise SoftGraspError(f"{fmu.path.name}: the contact candidates do not match the FMU")
         self.outputs = tuple(n for n in TRACE_OUTPUTS if n in me.vr)
         # the committed static state
@@ -791,7 +800,7 @@ class _StaticBody:
         try:
             return self.derivatives(state)
         finally:
-            self.me.set_tunable({"ct": 0.0})
+            self.me.set_tunable({"ct": STATIC_CT})
 
     def close(self) -> None:
         self.me.close()
@@ -839,10 +848,12 @@ class _QuasiStaticClosing:
         self.weight = rho * fmu.mass_per_density * G
         self.track = finger_track(contacts, fmu, self.R, o.approach_gap, paths)
         self.dyn_params = closing_parameters(parameters, o)
-        params = {**self.dyn_params, "ct": 0.0}   # the static instance: ct = 0 (module docstring)
+        params = {**self.dyn_params, "ct": STATIC_CT}   # the static instance: ct ~ 0 (module docstring)
         for f in range(FINGERS):
             for k, ax in enumerate(AXES):
                 params[fingertip_start(f, ax)] = float(self.track.starts[f][k])
+        #: what the result reports as the FMU's parameters: the dynamic model's (its ct) at these starts
+        self.fmu_parameters = {**params, "ct": float(self.dyn_params["ct"])}
         self.body = _StaticBody(fmu, mesh, params, qs, self.weight)
         self.rows: list[dict] = []
         self.timing = {"setup_s": time.perf_counter() - t0}
@@ -1006,7 +1017,8 @@ class _QuasiStaticClosing:
             residuals, method="quasistatic", increments=increments, touch_distances=[float(x) for x in s_touch],
             finger_advance=advance, closing_duration=closing_duration(advance, o), stats=stats,
             path=self.track.kind, threshold_counts=self.track.counts(advance), touch_counts=self.track.counts(s_touch),
-            snapshots=self.snapshots, states={"closing": closing_state, "lift": lift_state})
+            snapshots=self.snapshots, states={"closing": closing_state, "lift": lift_state},
+            parameters=self.fmu_parameters)
 
     def close(self) -> None:
         self.body.close()
