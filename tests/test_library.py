@@ -84,10 +84,10 @@ def test_examples_simulate_the_documented_experiments(tmp_path):
     end = tr.iloc[-1]
     assert abs(end.ft) == pytest.approx(FRICTION * end.fn, rel=1e-3)
     cube = fmu_build.build_fmu(text, "SoftGrasp.Examples.CompressCube", tmp_path / "CompressCube.fmu").fmu
-    tr = simulate_cs(FMUModel.load(cube), {}, None, 2.0, 1e-3, outputs=["stress", "strain", "lateralStrain"])
+    tr = simulate_cs(FMUModel.load(cube), {}, None, 3.5, 1e-3, outputs=["stress", "strain", "lateralStrain"])
     law = library.LIBRARY_SPECIMENS["CompressionTestCube"][3]
     assert tr.strain.iloc[-1] == pytest.approx(0.6, rel=1e-6)
-    rows = tr[tr.strain > 0.01].iloc[::50]
+    rows = tr[tr.strain > 0.05].iloc[::50]  # the ramp's numerical drag (1.5 kPa) is under 1 % there
     P, lateral = law.uniaxial(1.0 - rows.strain.to_numpy())
     np.testing.assert_allclose(rows.stress, -P, rtol=0.02)  # the slow ramp is quasi-static
     small = tr[(tr.strain > 0.002) & (tr.strain < 0.006)]

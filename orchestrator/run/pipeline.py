@@ -289,12 +289,13 @@ def check_body_fmu(run: RunOptions | Scenario, obj: ObjectModel, syn) -> None:
     if problem is None:
         return
     from ..grasp.liftable import GraspContacts
-    from ..sim.body import CalibrationError, needs_build
+    from ..sim.body import BodyMeshError, needs_build
 
     run = _options(run)
     try:
-        missing = needs_build(obj.mesh, GraspContacts(syn.points, syn.normals), R=run.fingertip_radius, options=run.closing)
-    except CalibrationError as exc:
+        missing = needs_build(obj.mesh, GraspContacts(syn.points, syn.normals), R=run.fingertip_radius, options=run.closing,
+                              law=run.law)
+    except BodyMeshError as exc:
         raise run.error(str(exc), "object.mesh" if run.object.mesh_file else "object") from None
     if missing:
         where = f"{run.source}: " if run.source else ""

@@ -177,11 +177,11 @@ def body_fmu(mesh, contacts: GraspContacts, *, R: float = 0.01, options: Closing
 
 
 def needs_build(mesh, contacts: GraspContacts, *, R: float = 0.01, options: ClosingOptions = ClosingOptions(),
-                cache_dir: Path | None = None, opt: str = "-O1") -> bool:
+                law: Law = NeoHookean(), cache_dir: Path | None = None, opt: str = DEFAULT_OPT) -> bool:
     """Whether :func:`body_fmu` would have to build this body: no committed FMU in ``fmus/`` from the same
     Modelica text and no valid cached build (the same look-ups as :func:`body_fmu`, nothing is built).
     About a second and no compiler needed: the runtime install can tell before any work (issue 17)."""
-    spec, _shift = body_spec(mesh, contacts, R=R, gap=options.approach_gap, max_depth=options.max_depth)
+    spec, _shift = body_spec(mesh, contacts, R=R, gap=options.approach_gap, max_depth=options.max_depth, law=law)
     modelica = body_modelica(spec)
     digest = hashlib.sha256(modelica.encode()).hexdigest()
     for committed in sorted(FMU_DIR.glob("*.fmu")):
