@@ -35,7 +35,7 @@ CHILD = r"""
 import dataclasses, json, os, resource, sys, tempfile, time
 from pathlib import Path
 sys.path.insert(0, sys.argv[3])
-from closing import counting_copy, read_count
+from closing import counting_copy, read_count, rhs_probe
 from orchestrator.geometry.meshing import mesh_primitive
 from orchestrator.grasp.liftable import liftable_grasp, paper_grasp
 from orchestrator.sim.body import body_fmu
@@ -52,8 +52,15 @@ options = ClosingOptions(end_time=3.0 if arg.isdigit() else 6.0)
 planning = {"rho": 50.0, "mu": 0.5}
 row = {"object": arg if not arg.isdigit() else "sphere", "nodes": len(mesh.nodes), "edges": int(mesh.quality().n_edges)}
 with tempfile.TemporaryDirectory() as tmp:
-    fmu = body_fmu(mesh, contacts, out=Path(tmp) / "body.fmu", cache_dir=None)
-    row.update(facets=sum(len(c) for c in fmu.candidates), codegen_s=fmu.codegen_s, gcc_s=fmu.compile_s)
+    if arg.isdigit():
+        fmu = body_fmu(mesh, contacts, out=Path(tmp) / "body.fmu", cache_dir=None)
+    else:   # the paper objects: the committed FMU in fmus/ (no build)
+        fmu = body_fmu(mesh, contacts)
+        if not fmu.cached:
+            raise SystemExit(f"{arg}: the committed body FMU does not match the generator")
+    row.update(facets=sum(len(c) for c in fmu.candidates), codegen_s=fmu.codegen_s, gcc_s=fmu.compile_s,
+               committed=bool(fmu.cached and not arg.isdigit()))
+    plain = fmu
     if count:
         t0 = time.perf_counter()
         fmu = dataclasses.replace(fmu, path=counting_copy(fmu.path, Path(tmp)))
@@ -73,6 +80,8 @@ with tempfile.TemporaryDirectory() as tmp:
                        "method": res.method, "fallback": res.fallback_reason, "equilibrium": res.equilibrium,
                        "stable": res.stable, "thresholds": res.thresholds.tolist(), "increments": res.increments,
                        "closing_duration_s": res.closing_duration, "pseudo_time_s": res.stats.get("pseudo_time_s")}
+    if "closing" in res.states:   # the ME probe at the quasi-static threshold state (fingers in contact)
+        row["probe"] = rhs_probe(plain, mesh, contacts, planning, options, res.states["closing"])
 row["peak_MiB"] = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
 print(json.dumps(row))
 """
@@ -111,7 +120,7 @@ def counting_copy(fmu_path: Path, tmp: Path) -> Path:
         raise RuntimeError(f"{src.name}: not the generated C this counter patches (rumoca 0.9.20)")
     src.write_text(text.replace(_DEFINITION, _COUNTER).replace(_FREE, _REPORT))
     (so,) = sorted((root / "binaries").rglob("*.so"))
-    cmd = ["gcc", "-shared", "-fPIC", flags, "-std=c99", "-w", "-o", str(so), str(src), "-lm"]
+    cmd = ["gcc", "-shared", "-fPIC", *flags.split(), "-std=c99", "-w", "-o", str(so), str(src), "-lm"]
     subprocess.run(cmd, check=True, capture_output=True, text=True)
     out = tmp / "counted.fmu"
     with zipfile.ZipFile(out, "w", compression=zipfile.ZIP_DEFLATED) as zf:
@@ -119,6 +128,62 @@ def counting_copy(fmu_path: Path, tmp: Path) -> Path:
             zf.write(path, path.relative_to(root).as_posix())
     shutil.rmtree(root)
     return out
+
+
+def rhs_probe(fmu, mesh, contacts, parameters: dict, options, state: dict, n: int = 2000, repeats: int = 5) -> dict:
+    """The cost of one right-hand-side evaluation of the body FMU ``fmu`` through Model Exchange:
+    one instance (fmpy's FMU3Model, called through its ctypes functions as the quasi-static path
+    calls them) at the static ``state`` (``QuasiStaticResult.states``: fingers in contact), n times
+    fmi3SetContinuousStates + fmi3GetContinuousStateDerivatives (the set marks the state changed,
+    so every get recomputes the whole model). Best and median of ``repeats`` loops, us per
+    evaluation; also at the FMU's initial state (fingers off the body) and the cost of the same two
+    ctypes calls on the tiny SingleContact FMU (the call overhead, an upper bound)."""
+    import ctypes
+    import statistics
+    import numpy as np
+    from orchestrator.model.interface import AXES, FINGERS, default, fingertip_start, out
+    from orchestrator.paths import FMU_DIR
+    from orchestrator.sim.closing import G, FingerPaths, closing_parameters
+    from orchestrator.sim.options import QuasiStaticOptions
+    from orchestrator.sim.quasistatic import _ModelExchange, _StaticBody
+
+    def loop(me) -> list[float]:
+        out = []
+        for _ in range(repeats):
+            t0 = time.perf_counter()
+            for _ in range(n):
+                me.fmu.fmi3SetContinuousStates(me.fmu.component, me._px, me.nx)
+                me.fmu.fmi3GetContinuousStateDerivatives(me.fmu.component, me._pdx, me.nx)
+            out.append(1e6 * (time.perf_counter() - t0) / n)
+        return out
+
+    R = float(parameters.get("R", default("R")))
+    track = FingerPaths(contacts, np.array([0.0, 0.0, fmu.z_shift]), R, options.approach_gap, None)
+    params = closing_parameters(parameters, options)
+    for f in range(FINGERS):
+        for k, ax in enumerate(AXES):
+            params[fingertip_start(f, ax)] = float(track.starts[f][k])
+    weight = float(parameters.get("rho", default("rho"))) * fmu.mass_per_density * G
+    body = _StaticBody(fmu, mesh, params, QuasiStaticOptions(), weight)
+    try:
+        initial = loop(body.me)
+        body.set_load(state["c"], state["z_table"])
+        body.me.x[body.iu] = state["u"]
+        body.me.x[body.iw] = state["w"]
+        contact = loop(body.me)
+        n_contact = int(np.count_nonzero(body.me.get(tuple(out("nContact", f) for f in range(FINGERS)))))
+        nx = body.me.nx
+    finally:
+        body.close()
+    tiny = _ModelExchange(FMU_DIR / "SingleContact.fmu", {})
+    try:
+        overhead = loop(tiny)
+    finally:
+        tiny.close()
+    return {"n": n, "repeats": repeats, "states": nx, "fingers_in_contact": n_contact,
+            "contact_best_us": min(contact), "contact_median_us": statistics.median(contact),
+            "initial_best_us": min(initial), "initial_median_us": statistics.median(initial),
+            "overhead_best_us": min(overhead)}
 
 
 def read_count(path: Path) -> int:
