@@ -135,8 +135,8 @@ def rhs_probe(fmu, mesh, contacts, parameters: dict, options, state: dict, n: in
     one instance (fmpy's FMU3Model, called through its ctypes functions as the quasi-static path
     calls them) at the static ``state`` (``QuasiStaticResult.states``: fingers in contact), n times
     fmi3SetContinuousStates + fmi3GetContinuousStateDerivatives (the set marks the state changed,
-    so every get recomputes the whole model). Best and median of ``repeats`` loops, us per
-    evaluation; also at the FMU's initial state (fingers off the body) and the cost of the same two
+    so every get recomputes the whole model). Best and median of ``repeats`` loops, us of wall time
+    per evaluation, and the best in thread CPU time (``*_cpu_us``: steadier on a shared machine); also at the FMU's initial state (fingers off the body) and the cost of the same two
     ctypes calls on the tiny SingleContact FMU (the call overhead, an upper bound)."""
     import ctypes
     import statistics
@@ -147,14 +147,18 @@ def rhs_probe(fmu, mesh, contacts, parameters: dict, options, state: dict, n: in
     from orchestrator.sim.options import QuasiStaticOptions
     from orchestrator.sim.quasistatic import _ModelExchange, _StaticBody
 
-    def loop(me) -> list[float]:
-        out = []
+    cpu: dict[str, float] = {}
+
+    def loop(me, key: str) -> list[float]:
+        out, thread = [], []
         for _ in range(repeats):
-            t0 = time.perf_counter()
+            t0, c0 = time.perf_counter(), time.thread_time()
             for _ in range(n):
                 me.fmu.fmi3SetContinuousStates(me.fmu.component, me._px, me.nx)
                 me.fmu.fmi3GetContinuousStateDerivatives(me.fmu.component, me._pdx, me.nx)
             out.append(1e6 * (time.perf_counter() - t0) / n)
+            thread.append(1e6 * (time.thread_time() - c0) / n)
+        cpu[key] = min(thread)
         return out
 
     R = float(parameters.get("R", default("R")))
@@ -166,24 +170,25 @@ def rhs_probe(fmu, mesh, contacts, parameters: dict, options, state: dict, n: in
     weight = float(parameters.get("rho", default("rho"))) * fmu.mass_per_density * G
     body = _StaticBody(fmu, mesh, params, QuasiStaticOptions(), weight)
     try:
-        initial = loop(body.me)
+        initial = loop(body.me, "initial")
         body.set_load(state["c"], state["z_table"])
         body.me.x[body.iu] = state["u"]
         body.me.x[body.iw] = state["w"]
-        contact = loop(body.me)
+        contact = loop(body.me, "contact")
         n_contact = int(np.count_nonzero(body.me.get(tuple(out("nContact", f) for f in range(FINGERS)))))
         nx = body.me.nx
     finally:
         body.close()
     tiny = _ModelExchange(FMU_DIR / "SingleContact.fmu", {})
     try:
-        overhead = loop(tiny)
+        overhead = loop(tiny, "overhead")
     finally:
         tiny.close()
     return {"n": n, "repeats": repeats, "states": nx, "fingers_in_contact": n_contact,
             "contact_best_us": min(contact), "contact_median_us": statistics.median(contact),
             "initial_best_us": min(initial), "initial_median_us": statistics.median(initial),
-            "overhead_best_us": min(overhead)}
+            "overhead_best_us": min(overhead), "contact_best_cpu_us": cpu["contact"], "initial_best_cpu_us": cpu["initial"],
+            "overhead_best_cpu_us": cpu["overhead"]}
 
 
 def read_count(path: Path) -> int:
@@ -235,6 +240,10 @@ def main(argv: list[str]) -> None:
                 "(not counted in this run: `--no-count`; the quasi-static path's own count)."),
              "- `x`: dynamic / quasi-static in the same row; `us/RHS`: wall time per evaluation (dynamic: the whole "
              "closing over its evaluations; quasi-static: its time inside the FMU calls over its evaluations).",
+             "- `ME probe us/RHS`: one right-hand side of the body FMU through Model Exchange (fmi3SetContinuousStates + "
+             "fmi3GetContinuousStateDerivatives via ctypes, `rhs_probe`) at the quasi-static threshold state (fingers in "
+             "contact), best of 5 x 2000 calls: wall time and thread CPU time per evaluation. Issue-18 goal: <= 30 us for "
+             "the paper cube.",
              "- `closing ms`: the physical closing duration of both paths, the largest fingertip advance at the "
              "BH8's fingertip speed (0.26 m/s).", "",
              "| object | nodes | springs | contact facets | codegen s (x) | gcc s (x) | peak MiB (x) |",
@@ -244,20 +253,23 @@ def main(argv: list[str]) -> None:
                      f"({r['codegen_s'] / base['codegen_s']:.1f}) | {r['gcc_s']:.1f} ({r['gcc_s'] / base['gcc_s']:.1f}) | "
                      f"{r['peak_MiB']:.0f} ({r['peak_MiB'] / base['peak_MiB']:.1f}) |")
     lines += ["", "| object | dynamic wall s | quasi-static wall s | wall x | dynamic CPU s | quasi-static CPU s | CPU x | "
-              "dynamic RHS | quasi-static RHS | RHS x | us/RHS dyn / qs | pseudo s | increments dyn / qs | closing ms | "
+              "dynamic RHS | quasi-static RHS | RHS x | us/RHS dyn / qs | ME probe us/RHS wall / CPU | pseudo s | increments dyn / qs | closing ms | "
               "thresholds dynamic (N) | thresholds quasi-static (N) | largest difference | stable dyn / qs |",
-              "|" + "---|" * 18]
+              "|" + "---|" * 19]
     for r in rows:
         d, q = r["dynamic"], r["quasistatic"]
         diff = max(abs(a / b - 1) for a, b in zip(q["thresholds"], d["thresholds"]) if b) * 100
         us_d = f"{1e6 * d['wall_s'] / d['rhs']:.0f}" if d["rhs"] else "-"
         us_q = f"{1e6 * q['rhs_seconds'] / q['rhs_self']:.0f}" if q.get("rhs_self") else "-"
         qpath = "quasi-static" if q["method"] == "quasistatic" else f"fallback ({q['fallback']})"
+        pr = r.get("probe")
+        probe = (f"{pr['contact_best_us']:.0f} / " + (f"{pr['contact_best_cpu_us']:.0f}" if "contact_best_cpu_us" in pr else "-")
+                 if pr else "-")
         lines.append(
             f"| {r['object']} | {d['wall_s']:.1f} | {q['wall_s']:.2f} | {_ratio(d['wall_s'], q['wall_s'])} | "
             f"{d['cpu_s']:.1f} | {q['cpu_s']:.2f} | {_ratio(d['cpu_s'], q['cpu_s'])} | {_fmt_rhs(d['rhs'])} | "
             f"{_fmt_rhs(q['rhs'] if q['rhs'] is not None else q['rhs_self'])} | "
-            f"{_ratio(d['rhs'], q['rhs'] or q['rhs_self'])} | {us_d} / {us_q} | {d['pseudo_time_s']:.2f} | "
+            f"{_ratio(d['rhs'], q['rhs'] or q['rhs_self'])} | {us_d} / {us_q} | {probe} | {d['pseudo_time_s']:.2f} | "
             f"{d['increments']} / {q['increments']} | "
             + " / ".join("-" if x["closing_duration_s"] is None else f"{x['closing_duration_s'] * 1e3:.1f}" for x in (d, q))
             + f" | {' / '.join(f'{x:.4f}' for x in d['thresholds'])} | {' / '.join(f'{x:.4f}' for x in q['thresholds'])} "

@@ -47,6 +47,7 @@ t0 = time.perf_counter()
 mesh = paper_object("cube", target_nodes=n)
 contacts = liftable_grasp(mesh)
 t_mesh = time.perf_counter() - t0
+c0 = resource.getrusage(resource.RUSAGE_SELF)
 fmu = body_fmu(mesh, contacts, out=out / "body.fmu", cache_dir=out / "cache")
 self_ = resource.getrusage(resource.RUSAGE_SELF)
 kids = resource.getrusage(resource.RUSAGE_CHILDREN)
@@ -57,7 +58,8 @@ src = Path(fmu.path)
 print(json.dumps({"nodes": len(mesh.nodes), "tets": len(mesh.tets), "edges": int(mesh.quality().n_edges),
                   "facets": sum(len(c) for c in fmu.candidates), "mesh_grasp_s": t_mesh,
                   "codegen_s": fmu.codegen_s, "gcc_s": fmu.compile_s, "gcc_cpu_s": kids.ru_utime + kids.ru_stime,
-                  "codegen_peak_MiB": self_.ru_maxrss / 1024, "gcc_peak_MiB": kids.ru_maxrss / 1024,
+                  "build_self_cpu_s": (self_.ru_utime + self_.ru_stime) - (c0.ru_utime + c0.ru_stime),
+                  "codegen_peak_MiB": self_.ru_maxrss / 1024,
                   "c_MB": c_bytes / 1e6, "so_MB": so_bytes / 1e6}))
 """
 
@@ -91,33 +93,38 @@ print(json.dumps(row))
 """
 
 
-def _tree_rss(pid: int) -> int:
+def _tree_rss(pid: int) -> tuple[int, int]:
+    """Resident memory of the process tree of ``pid`` and of its compiler processes (cc1), bytes."""
     import psutil
     try:
         p = psutil.Process(pid)
         procs = [p, *p.children(recursive=True)]
     except psutil.NoSuchProcess:
-        return 0
-    total = 0
+        return 0, 0
+    total = cc1 = 0
     for q in procs:
         try:
-            total += q.memory_info().rss
+            rss = q.memory_info().rss
+            total += rss
+            if q.name() == "cc1":
+                cc1 += rss
         except psutil.NoSuchProcess:
             pass
-    return total
+    return total, cc1
 
 
-def run_child(code: str, args: list[str], max_rss: float, timeout: float) -> tuple[dict | None, str, float, float]:
+def run_child(code: str, args: list[str], max_rss: float, timeout: float) -> tuple[dict | None, str, float, tuple]:
     """Run ``code`` in a niced subprocess (its own process group); (json row or None, error text,
-    wall s, largest sampled tree RSS in bytes). Killed above ``max_rss`` bytes or after ``timeout`` s."""
+    wall s, (largest sampled tree RSS, largest sampled cc1 RSS) in bytes). Killed above ``max_rss``
+    bytes or after ``timeout`` s."""
     cmd = ["nice", "-n", "10", sys.executable, "-c", code, *args]
     t0 = time.perf_counter()
     log_out, log_err = tempfile.TemporaryFile("w+"), tempfile.TemporaryFile("w+")   # no pipe to fill up
     proc = subprocess.Popen(cmd, cwd=ROOT, stdout=log_out, stderr=log_err, text=True, start_new_session=True)
-    peak, why = 0, ""
+    peak, peak_cc1, why = 0, 0, ""
     while proc.poll() is None:
-        rss = _tree_rss(proc.pid)
-        peak = max(peak, rss)
+        rss, cc1 = _tree_rss(proc.pid)
+        peak, peak_cc1 = max(peak, rss), max(peak_cc1, cc1)
         if rss > max_rss:
             why = f"killed at {rss / 2**30:.1f} GiB RSS (limit {max_rss / 2**30:.0f})"
         elif time.perf_counter() - t0 > timeout:
@@ -134,8 +141,8 @@ def run_child(code: str, args: list[str], max_rss: float, timeout: float) -> tup
     if not why and proc.returncode != 0:
         why = stderr.strip().splitlines()[-1][-300:] if stderr.strip() else f"exit {proc.returncode}"
     if why:
-        return None, why, wall, peak
-    return json.loads(stdout.strip().splitlines()[-1]), "", wall, peak
+        return None, why, wall, (peak, peak_cc1)
+    return json.loads(stdout.strip().splitlines()[-1]), "", wall, (peak, peak_cc1)
 
 
 def main() -> None:
@@ -156,7 +163,8 @@ def main() -> None:
             continue
         with tempfile.TemporaryDirectory(prefix="softgrasp-bench-mesh-") as tmp:
             built, err, wall, peak = run_child(BUILD, [str(n), tmp, str(ROOT)], max_rss, a.timeout)
-            row["build_wall_s"], row["build_sampled_peak_GiB"] = wall, peak / 2**30
+            row["build_wall_s"], row["build_sampled_peak_GiB"] = wall, peak[0] / 2**30
+            row["gcc_peak_MiB"] = peak[1] / 2**20 or None   # sampled every 0.5 s
             if built is None:
                 row["error"] = f"build: {err}"
                 memory_failed = "RSS" in err
@@ -169,9 +177,12 @@ def main() -> None:
                     row["error"] = f"close: {err}"
                 else:
                     row.update(closed)
-        rows.append(row)
         print(json.dumps(row), flush=True)
-        write(rows, a.out)
+        with open(a.out.with_suffix(".jsonl"), "a") as log:
+            log.write(json.dumps(row) + "\n")
+        # every row measured so far, the latest per target
+        rows = list({r["target"]: r for r in map(json.loads, a.out.with_suffix(".jsonl").read_text().splitlines())}.values())
+        write(sorted(rows, key=lambda r: r["target"]), a.out)
 
 
 def write(rows: list[dict], out: Path) -> None:
@@ -186,7 +197,7 @@ def write(rows: list[dict], out: Path) -> None:
              "jobs on the 2 cores; gcc's CPU time is the contention-free figure.", "",
              "Issue-18 goals: a 200-node body built in under 45 s; 1000 nodes built in under 5 minutes within 12 GB and "
              "closed in under 30 s.", "",
-             "| target | nodes | tets | edges | contact facets | codegen s | codegen peak GiB | C MB | gcc s (CPU s) | "
+             "| target | nodes | tets | edges | contact facets | codegen s (CPU s) | codegen peak GiB | C MB | gcc s (CPU s) | "
              "gcc peak GiB | build s (codegen + gcc) | quasi-static closing s (CPU s) | path | increments | us/RHS (ME probe) | "
              "thresholds N | stable |",
              "|" + "---|" * 17]
@@ -199,13 +210,17 @@ def write(rows: list[dict], out: Path) -> None:
         us = f"{probe['contact_best_us']:.0f}" if probe else "-"
         path = r.get("method", "-") + (f" (fallback: {r['fallback']})" if r.get("fallback") else "")
         thr = " / ".join(f"{x:.3f}" for x in r["thresholds"]) if "thresholds" in r else "-"
+        gcc_peak = f"{r['gcc_peak_MiB'] / 1024:.2f}" if r.get("gcc_peak_MiB") else "-"
+        cg_cpu = f" ({r['build_self_cpu_s']:.0f})" if r.get("build_self_cpu_s") is not None else ""
         lines.append(
-            f"| {r['target']} | {r['nodes']} | {r['tets']} | {r['edges']} | {r['facets']} | {r['codegen_s']:.1f} | "
+            f"| {r['target']} | {r['nodes']} | {r['tets']} | {r['edges']} | {r['facets']} | {r['codegen_s']:.0f}{cg_cpu} | "
             f"{r['codegen_peak_MiB'] / 1024:.2f} | {r['c_MB']:.1f} | {r['gcc_s']:.0f} ({r['gcc_cpu_s']:.0f}) | "
-            f"{r['gcc_peak_MiB'] / 1024:.2f} | {r['codegen_s'] + r['gcc_s']:.0f} | {close} | {path} | "
+            f"{gcc_peak} | {r['codegen_s'] + r['gcc_s']:.0f} | {close} | {path} | "
             f"{r.get('increments', '-')} | {us} | {thr} | {r.get('stable', '-')} |")
-    lines += ["", "Codegen peak: the build process's max RSS (Python + the mesh + rumoca in-process); gcc peak: "
-              "its largest child's max RSS. `us/RHS`: one Model Exchange right-hand side at the threshold state, best "
+    lines += ["", "Codegen: wall time, and in brackets the build process's own CPU time (rumoca runs in it; gcc is "
+              "a child; the Modelica text generation included, the mesh and grasp excluded). Codegen peak: the build process's max RSS (Python + the "
+              "mesh + rumoca in-process); gcc peak: the compiler's (cc1) RSS sampled every 0.5 s (`-`: not sampled "
+              "in that run). gcc CPU s: user + system time of the compiler processes. `us/RHS`: one Model Exchange right-hand side at the threshold state, best "
               "of 3 x 300 calls. Errors, if any, are in the last column."]
     out.parent.mkdir(parents=True, exist_ok=True)
     out.write_text("\n".join(lines) + "\n")
