@@ -3,8 +3,9 @@
 In one process, per object (default: the paper's cube):
 
 1. **softgrasp**: the whole closing stage with the committed grasp-body FMU (``fmus/GraspBody*.fmu``;
-   ``body_fmu`` reuses it without a build): ``close_grasp`` with the paper's foam and the default
-   ``ClosingOptions``. Wall time to static equilibrium and with the lift check; the thresholds.
+   ``body_fmu`` reuses it without a build) with the paper's foam and the default ``ClosingOptions``, on
+   softgrasp's default path ``close_quasistatic`` (``--closing dynamic``: ``close_grasp``, dynamic
+   relaxation in co-simulation). Wall time to static equilibrium and with the lift check; the thresholds.
 2. **MuJoCo**: ``flexcomp type="direct" dim="3"`` of the *same* tetrahedral mesh (Saint Venant-Kirchhoff
    linear tets, young/poisson of the foam, lumped node masses rho * V_tet / 4 as in the FMU) on a table
    (lowest node at z = 0, as the closing places it); three rigid spheres R = 10 mm on slide joints along
@@ -181,6 +182,51 @@ def run_softgrasp(mesh, contacts) -> StageRun:
                     np.asarray(res.thresholds, dtype=float), bool(res.stable), res.reason,
                     softgrasp_indentation(tr[tr.phase == "close"], mesh, contacts), cpu_to_eq, cpu_end - cpu0,
                     {"fmu": fmu.path.name, "tangential": np.asarray(res.tangential, dtype=float), "in_step_s": in_step})
+
+
+def run_softgrasp_quasistatic(mesh, contacts) -> StageRun:
+    """The closing stage of softgrasp on its default path: ``close_quasistatic`` (Newton on the body
+    FMU's static residual through Model Exchange) on the committed body FMU. To equilibrium: from the
+    call to the start of the lift check (FMU load, settle, touch, iterative closing, the holding
+    capacity); with lift: the whole call (the lift check by continuation, and the final check that
+    both static states are static states of the dynamic model). No time steps: ``steps`` counts the
+    solved static states; ``sim_*`` are None (the path has no clock)."""
+    from orchestrator.sim import quasistatic as qs_module
+
+    fmu = body_fmu(mesh, contacts, R=R_TIP)
+    if fmu.path.parent.resolve() != FMU_DIR.resolve():
+        print(f"note: not a committed FMU: {fmu.path} (built in {fmu.codegen_s + fmu.compile_s:.0f} s)", flush=True)
+    marks: dict = {}
+    original = qs_module._QuasiStaticClosing.lift_check
+
+    def lift_check(self, *args, **kwargs):   # the moment the thresholds are known
+        marks["wall"], marks["cpu"] = time.perf_counter(), time.process_time()
+        return original(self, *args, **kwargs)
+
+    qs_module._QuasiStaticClosing.lift_check = lift_check
+    try:
+        t0, cpu0 = time.perf_counter(), time.process_time()
+        res = qs_module.close_quasistatic(fmu, contacts, MATERIAL, ClosingOptions(), mesh=mesh)
+        t_end, cpu_end = time.perf_counter(), time.process_time()
+    finally:
+        qs_module._QuasiStaticClosing.lift_check = original
+    if res.method != "quasistatic":
+        print(f"note: the quasi-static path fell back to the dynamic one: {res.fallback_reason}", flush=True)
+    st = res.stats
+    setup = (marks["wall"] - t0) - sum(st.get(f"wall_{k}_s", 0.0) for k in ("settle", "approach", "closing")) if marks else 0.0
+    tr = res.trace
+    n_close = int((tr.phase == "close").sum())
+    try:
+        ind = softgrasp_indentation(tr[tr.phase == "close"], mesh, contacts)
+    except KeyError:
+        ind = {k: np.full(3, np.nan) for k, _ in INDENTATION_KEYS["softgrasp"]}
+    return StageRun("softgrasp", setup, marks["wall"] - t0 if marks else None, t_end - t0, None, None, len(tr), n_close,
+                    np.asarray(res.thresholds, dtype=float), bool(res.stable), res.reason, ind,
+                    marks["cpu"] - cpu0 if marks else None, cpu_end - cpu0,
+                    {"fmu": fmu.path.name, "tangential": np.asarray(res.tangential, dtype=float), "quasistatic": True,
+                     "method": res.method, "fallback": res.fallback_reason, "increments": res.increments,
+                     "rhs": st.get("rhs_evaluations"), "rhs_seconds": st.get("rhs_seconds"),
+                     "closing_duration_s": res.closing_duration})
 
 
 def softgrasp_indentation(close, mesh, contacts) -> dict:
@@ -544,10 +590,14 @@ def spread(values: list) -> str:
 
 
 def _per_step_closing(r: StageRun) -> float | None:
+    if r.extra.get("quasistatic"):
+        return None
     return None if r.to_equilibrium_s is None else 1e3 * (r.to_equilibrium_s - r.setup_s) / r.steps_to_equilibrium
 
 
 def _per_step_lift(r: StageRun) -> float | None:
+    if r.extra.get("quasistatic"):
+        return None
     n = r.steps - (r.steps_to_equilibrium or 0)
     return None if r.to_equilibrium_s is None or n <= 0 else 1e3 * (r.with_lift_s - r.to_equilibrium_s) / n
 
@@ -601,7 +651,8 @@ def outcome_table(results: dict) -> list[str]:
              "|---|---|---|---|---|---|"]
     for name, runs in results.items():
         for run in (runs[0][0], runs[1][0]):
-            clock = "numerical" if run.simulator == "softgrasp" else "physical"
+            clock = ("no clock: static states" if run.extra.get("quasistatic") else
+                     "numerical" if run.simulator == "softgrasp" else "physical")
             lift_steps = run.steps - (run.steps_to_equilibrium or 0)
             lines.append(f"| {name} | {run.simulator} | {_s(run.sim_equilibrium_s, 3)} ({clock}) | "
                          f"{run.steps_to_equilibrium} + {lift_steps} | "
@@ -655,8 +706,13 @@ def write_report(results: dict, sens: tuple | None, repeat: int, path: Path = RE
         "noisy, the ratios (softgrasp / MuJoCo, same process, run back to back) are the result; the process CPU times "
         "(`time.process_time`, both single-threaded) are less sensitive to other load than the wall times. "
         f"{'Medians of ' + str(repeat) + ' runs (range in brackets).' if repeat > 1 else 'One run.'}", "",
-        "softgrasp: `close_grasp` on the committed body FMU, paper foam (E 4.928 MPa, nu 0.39, rho 50 kg/m^3, mu 0.5), "
-        "default `ClosingOptions` (dt 1 ms, inertia x1000). MuJoCo: the same tet mesh as `flexcomp type=\"direct\" dim=\"3\"` "
+        (("softgrasp: `close_quasistatic` (its default path: Newton on the body FMU's static residual through Model "
+          "Exchange, no time steps; to equilibrium = up to the start of its lift check, with the FMU load) on the committed "
+          "body FMU, paper foam (E 4.928 MPa, nu 0.39, rho 50 kg/m^3, mu 0.5), default `ClosingOptions`; it searches the "
+          "thresholds (touch, iterative closing, holding capacity) and then runs the same lift check by continuation. ")
+         if any(r[0][0].extra.get("quasistatic") for r in results.values()) else
+         "softgrasp: `close_grasp` on the committed body FMU, paper foam (E 4.928 MPa, nu 0.39, rho 50 kg/m^3, mu 0.5), "
+         "default `ClosingOptions` (dt 1 ms, inertia x1000). ") + "MuJoCo: the same tet mesh as `flexcomp type=\"direct\" dim=\"3\"` "
         "(lumped node masses), spheres R 10 mm on slide joints at the same contacts, motor forces ramped in "
         f"{o.ramp:g} s to softgrasp's thresholds and held; dt {o.dt * 1e3:g} ms, integrator `{o.integrator}`, solver "
         f"{o.solver} with {o.iterations} iterations, elliptic cones, impratio {o.impratio:g}, friction 0.5, contact solref "
@@ -696,6 +752,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--repeat", type=int, default=1, help="runs of both simulators per object (medians reported)")
     ap.add_argument("--no-sensitivity", action="store_true", help="skip the peer's settings table")
     ap.add_argument("--out", type=Path, default=RESULTS, help=f"report path (default {RESULTS.relative_to(ROOT)})")
+    ap.add_argument("--closing", choices=["quasistatic", "dynamic"], default="quasistatic",
+                    help="softgrasp's closing path (default: quasistatic, softgrasp's default)")
     args = ap.parse_args(argv)
     if args.repeat < 1:
         ap.error("--repeat must be at least 1")
@@ -704,7 +762,7 @@ def main(argv: list[str] | None = None) -> int:
         mesh, contacts = paper_grasp(name)
         sg_runs, mj_runs = [], []
         for i in range(args.repeat):
-            sg = run_softgrasp(mesh, contacts)
+            sg = run_softgrasp_quasistatic(mesh, contacts) if args.closing == "quasistatic" else run_softgrasp(mesh, contacts)
             print(f"{name} [{i + 1}/{args.repeat}] {describe(sg)}", flush=True)
             mj = run_mujoco(mesh, contacts, sg.normal_forces)
             print(f"{name} [{i + 1}/{args.repeat}] {describe(mj)}", flush=True)
