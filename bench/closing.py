@@ -200,16 +200,29 @@ def _ratio(a, b) -> str:
     return f"{a / b:.0f}" if a and b else "-"
 
 
+def _x(a, b) -> str:
+    return f"{a / b:.1f}" if b else "-"
+
+
 def _fmt_rhs(v) -> str:
     return "-" if v is None else f"{v:,}"
 
 
 def main(argv: list[str]) -> None:
     count = "--no-count" not in argv
+    rows_file = None
+    if "--rows" in argv:   # re-render the tables from the rows a run printed (one JSON or dict per line)
+        import ast
+        i = argv.index("--rows")
+        rows_file = Path(argv[i + 1])
+        argv = argv[:i] + argv[i + 2:]
     sizes = [a for a in argv if a != "--no-count"] or ["100", "187", "300", "450"]
     paper = not all(a.isdigit() for a in sizes)
     rows = []
-    for n in sizes:
+    if rows_file is not None:
+        rows = [ast.literal_eval(line) for line in rows_file.read_text().splitlines() if line.startswith("{")]
+        rows = [r for r in rows if r["object"] in sizes or not paper]
+    for n in sizes if rows_file is None else []:
         t0 = time.perf_counter()
         proc = subprocess.run([sys.executable, "-c", CHILD, str(n), "1" if count else "0", str(ROOT / "bench")],
                               capture_output=True, text=True, cwd=ROOT, timeout=3600)
@@ -240,6 +253,8 @@ def main(argv: list[str]) -> None:
                 "(not counted in this run: `--no-count`; the quasi-static path's own count)."),
              "- `x`: dynamic / quasi-static in the same row; `us/RHS`: wall time per evaluation (dynamic: the whole "
              "closing over its evaluations; quasi-static: its time inside the FMU calls over its evaluations).",
+             "- `dynamic CPU us/RHS`: the dynamic closing's process CPU time over its evaluations (an upper bound "
+             "of one evaluation's CPU cost: it includes the co-simulation steps' Python).",
              "- `ME probe us/RHS`: one right-hand side of the body FMU through Model Exchange (fmi3SetContinuousStates + "
              "fmi3GetContinuousStateDerivatives via ctypes, `rhs_probe`) at the quasi-static threshold state (fingers in "
              "contact), best of 5 x 2000 calls: wall time and thread CPU time per evaluation. Issue-18 goal: <= 30 us for "
@@ -249,13 +264,15 @@ def main(argv: list[str]) -> None:
              "| object | nodes | springs | contact facets | codegen s (x) | gcc s (x) | peak MiB (x) |",
              "|---|---|---|---|---|---|---|"]
     for r in rows:
-        lines.append(f"| {r['object']} | {r['nodes']} | {r['edges']} | {r['facets']} | {r['codegen_s']:.1f} "
-                     f"({r['codegen_s'] / base['codegen_s']:.1f}) | {r['gcc_s']:.1f} ({r['gcc_s'] / base['gcc_s']:.1f}) | "
+        build = ("committed FMU (no build) | - " if r.get("committed") else
+                 f"{r['codegen_s']:.1f} ({_x(r['codegen_s'], base['codegen_s'])}) | {r['gcc_s']:.1f} "
+                 f"({_x(r['gcc_s'], base['gcc_s'])}) ")
+        lines.append(f"| {r['object']} | {r['nodes']} | {r['edges']} | {r['facets']} | {build}| "
                      f"{r['peak_MiB']:.0f} ({r['peak_MiB'] / base['peak_MiB']:.1f}) |")
     lines += ["", "| object | dynamic wall s | quasi-static wall s | wall x | dynamic CPU s | quasi-static CPU s | CPU x | "
-              "dynamic RHS | quasi-static RHS | RHS x | us/RHS dyn / qs | ME probe us/RHS wall / CPU | pseudo s | increments dyn / qs | closing ms | "
+              "dynamic RHS | quasi-static RHS | RHS x | us/RHS dyn / qs | dynamic CPU us/RHS | ME probe us/RHS wall / CPU | pseudo s | increments dyn / qs | closing ms | "
               "thresholds dynamic (N) | thresholds quasi-static (N) | largest difference | stable dyn / qs |",
-              "|" + "---|" * 19]
+              "|" + "---|" * 20]
     for r in rows:
         d, q = r["dynamic"], r["quasistatic"]
         diff = max(abs(a / b - 1) for a, b in zip(q["thresholds"], d["thresholds"]) if b) * 100
@@ -269,7 +286,8 @@ def main(argv: list[str]) -> None:
             f"| {r['object']} | {d['wall_s']:.1f} | {q['wall_s']:.2f} | {_ratio(d['wall_s'], q['wall_s'])} | "
             f"{d['cpu_s']:.1f} | {q['cpu_s']:.2f} | {_ratio(d['cpu_s'], q['cpu_s'])} | {_fmt_rhs(d['rhs'])} | "
             f"{_fmt_rhs(q['rhs'] if q['rhs'] is not None else q['rhs_self'])} | "
-            f"{_ratio(d['rhs'], q['rhs'] or q['rhs_self'])} | {us_d} / {us_q} | {probe} | {d['pseudo_time_s']:.2f} | "
+            f"{_ratio(d['rhs'], q['rhs'] or q['rhs_self'])} | {us_d} / {us_q} | "
+            + (f"{1e6 * d['cpu_s'] / d['rhs']:.0f}" if d["rhs"] else "-") + f" | {probe} | {d['pseudo_time_s']:.2f} | "
             f"{d['increments']} / {q['increments']} | "
             + " / ".join("-" if x["closing_duration_s"] is None else f"{x['closing_duration_s'] * 1e3:.1f}" for x in (d, q))
             + f" | {' / '.join(f'{x:.4f}' for x in d['thresholds'])} | {' / '.join(f'{x:.4f}' for x in q['thresholds'])} "
