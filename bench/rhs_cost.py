@@ -124,8 +124,9 @@ def main(argv: list[str]) -> None:
     for r in rows:
         ins = r.get("instructions", {})
         libm = sum(v for k, v in ins.items() if any(f in k for f in ("log", "fmax", "pow", "sqrt")))
+        alg = sum(v for k, v in ins.items() if k.startswith("compute_algebraics"))   # .constprop.0 at -O2
         lines.append(f"| {r['fmu']} | `{r['flags']}` | {r['cpu_best_us']:.1f} ({', '.join(f'{x:.0f}' for x in r['cpu_runs_us'])}) | "
-                     + (f"{ins.get('TOTAL', 0):,.0f} | {ins.get('compute_algebraics', 0):,.0f} | {libm:,.0f} | "
+                     + (f"{ins.get('TOTAL', 0):,.0f} | {alg:,.0f} | {libm:,.0f} | "
                         f"{ins.get('compute_derivatives', 0):,.0f} |" if ins else "- | - | - | - |"))
     out = ROOT / "bench" / "results" / "rhs_cost.md"
     out.write_text("\n".join(lines) + "\n")
