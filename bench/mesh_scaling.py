@@ -151,7 +151,12 @@ def main() -> None:
     ap.add_argument("--max-rss-gb", type=float, default=14.0)
     ap.add_argument("--timeout", type=float, default=3600.0, help="per subprocess, s")
     ap.add_argument("--out", type=Path, default=ROOT / "bench" / "results" / "mesh_scaling.md")
+    ap.add_argument("--render", action="store_true", help="only rewrite the table from the JSON-lines rows")
     a = ap.parse_args()
+    if a.render:
+        rows = list({r["target"]: r for r in map(json.loads, a.out.with_suffix(".jsonl").read_text().splitlines())}.values())
+        write(sorted(rows, key=lambda r: r["target"]), a.out)
+        return
     max_rss = a.max_rss_gb * 2**30
     rows = []
     memory_failed = False
@@ -198,7 +203,7 @@ def write(rows: list[dict], out: Path) -> None:
              "Issue-18 goals: a 200-node body built in under 45 s; 1000 nodes built in under 5 minutes within 12 GB and "
              "closed in under 30 s.", "",
              "| target | nodes | tets | edges | contact facets | codegen s (CPU s) | codegen peak GiB | C MB | gcc s (CPU s) | "
-             "gcc peak GiB | build s (codegen + gcc) | quasi-static closing s (CPU s) | path | increments | us/RHS (ME probe) | "
+             "gcc peak GiB | build s (codegen + gcc) | quasi-static closing s (CPU s) | path | increments | us/RHS wall / CPU (ME probe) | "
              "thresholds N | stable |",
              "|" + "---|" * 17]
     for r in rows:
@@ -207,7 +212,8 @@ def write(rows: list[dict], out: Path) -> None:
             continue
         close = (f"{r['close_wall_s']:.1f} ({r['close_cpu_s']:.1f})" if "close_wall_s" in r else r.get("error", "-"))
         probe = r.get("probe")
-        us = f"{probe['contact_best_us']:.0f}" if probe else "-"
+        us = (f"{probe['contact_best_us']:.0f} / " + (f"{probe['contact_best_cpu_us']:.0f}" if "contact_best_cpu_us" in probe
+                                                         else "-")) if probe else "-"
         path = r.get("method", "-") + (f" (fallback: {r['fallback']})" if r.get("fallback") else "")
         thr = " / ".join(f"{x:.3f}" for x in r["thresholds"]) if "thresholds" in r else "-"
         gcc_peak = f"{r['gcc_peak_MiB'] / 1024:.2f}" if r.get("gcc_peak_MiB") else "-"
