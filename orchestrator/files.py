@@ -145,6 +145,8 @@ def check_output_file(path, *, field: str, source: str | None = None) -> Path:
 # ------------------------------------------------------------------------------------- processes
 
 def pid_alive(pid: int) -> bool:
+    """Whether process ``pid`` runs. A zombie (exited, not yet reaped: an orphan under an init that
+    does not reap, as in some containers) is gone: its files are stale."""
     if pid <= 0:
         return False
     try:
@@ -153,7 +155,11 @@ def pid_alive(pid: int) -> bool:
         return False
     except PermissionError:
         return True
-    return True
+    try:
+        state = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0]
+    except (OSError, IndexError):
+        return True  # no /proc (not Linux): signal 0 said it exists
+    return state != "Z"
 
 
 def clean_stale(directory) -> list[Path]:

@@ -687,3 +687,18 @@ def test_more_bad_values_are_one_line(tmp_path, capsys, argv, needle):
     code, err, _ = run_cli(argv, capsys, cwd=tmp_path)
     assert_one_line_error(code, err, needle)
     assert tree_state(tmp_path) == before
+
+
+def test_a_zombie_process_counts_as_gone():
+    """An exited child not yet reaped (what orphaned workers become under an init that does not reap)
+    holds no files open: its temporary siblings are stale (files.pid_alive)."""
+    from orchestrator.files import pid_alive
+
+    child = subprocess.Popen(["sleep", "0"])
+    t0 = time.monotonic()
+    while Path(f"/proc/{child.pid}/stat").read_text().rsplit(")", 1)[1].split()[0] != "Z":
+        assert time.monotonic() - t0 < 10, "the child did not exit"
+        time.sleep(0.05)
+    assert not pid_alive(child.pid)
+    child.wait()
+    assert pid_alive(os.getpid())
