@@ -32,10 +32,12 @@ from .models import softgrasp_inputs
 from .postprocess import POSTPROCESS_VERSION, PostprocessError, postprocess
 
 RUMOCA_VERSION = "0.9.20"
-#: gcc flags: -O1 with rumoca's small accessor functions inlined (8x faster right-hand sides than
-#: plain -O1, bit-identical results, half the compile time of -O2; see bench/ and the README)
-DEFAULT_OPT = "-O1 -finline-small-functions"
-OPT_CHOICES = ("-O0", "-O1", DEFAULT_OPT, "-O2")
+#: gcc flags of every build, committed and on demand: -O2 (issue 18, bench/body_opt.py). On the paper
+#: cube's body it closes 1.5x (quasi-static) to 2.5x (dynamic) faster in CPU than the earlier
+#: "-O1 -finline-small-functions", in 0.92x of its gcc CPU, with bit-identical results; plain -O1 does
+#: not inline rumoca's accessors (17x slower right-hand sides).
+DEFAULT_OPT = "-O2"
+OPT_CHOICES = ("-O0", "-O1", "-O1 -finline-small-functions", DEFAULT_OPT)
 ZIP_DATE = (1980, 1, 1, 0, 0, 0)
 PLATFORM = "x86_64-linux"
 #: how to install the compiler (the `build` extra of pyproject.toml)

@@ -32,6 +32,7 @@ from .interface import (AXES, COMPRESSION_PARAMETERS, GRASP_BODY_OUTPUTS, GRASP_
                         fingertip_command, fingertip_start, law_parameters, out)
 from .material import Hyperfoam, Law
 from .modelica import Expr, ModelWriter, lit, num, sum_of
+from . import portable
 from .network import Network
 from .tet_network import TET_EDGES, TetNetwork
 
@@ -132,7 +133,7 @@ class _Law:
         tension_terms: dict[int, list[str]] = {e: [] for e in range(n_edges)}
         for t, tet in enumerate(net.tets):
             self._tet(t, [int(n) for n in tet], node_terms, tension_terms)
-        L0sq = np.einsum("ec,ec->e", *(2 * [net.nodes[self.edges[:, 1]] - net.nodes[self.edges[:, 0]]]))
+        L0sq = portable.dot3(*(2 * [net.nodes[self.edges[:, 1]] - net.nodes[self.edges[:, 0]]]))
         for e, (i, j) in enumerate(self.edges):
             i, j = int(i), int(j)
             d = [self.diff(i, j, a) for a in range(3)]
@@ -313,7 +314,7 @@ def compression_test_model(spec: Specimen) -> str:
 
     law = _Law(w, spec.law, net, edges, diff, lambda i, j, a: "0")
     law.derived()
-    mesh_area = float(net.volume.sum()) / spec.height
+    mesh_area = portable.total(net.volume) / spec.height
     w.decl("area", unit="m2", binding=lit(spec.area), doc="Cross-section of the specimen")
     w.decl("meshArea", unit="m2", binding=lit(mesh_area),
            doc="Mean cross-section of the mesh (volume/height: a meshed circle is a polygon inside it)")
@@ -344,8 +345,8 @@ def compression_test_model(spec: Specimen) -> str:
     w.eq("stress", "fTop/meshArea")
     w.eq("force", "stress*area")
     w.eq("strain", f"displacement/{lit(spec.height)}")
-    mid = [i for i in range(N) if i not in face and np.hypot(X[i, 0] - X[:, 0].mean(), X[i, 1] - X[:, 1].mean()) > 1e-12]
-    cx, cy = float(X[:, 0].mean()), float(X[:, 1].mean())
+    cx, cy = portable.total(X[:, 0]) / N, portable.total(X[:, 1]) / N
+    mid = [i for i in range(N) if i not in face and math.hypot(X[i, 0] - cx, X[i, 1] - cy) > 1e-12]
     terms = [f"{num(X[i, 0] - cx)}*ux{i} + {num(X[i, 1] - cy)}*uy{i}" for i in mid if free[(i, 0)]]
     den = sum((X[i, 0] - cx) ** 2 + (X[i, 1] - cy) ** 2 for i in mid if free[(i, 0)])
     w.eq("lateralStrain", f"({' + '.join(terms)})/{lit(den)}" if terms else "0")
@@ -510,7 +511,7 @@ def _emit_derived(b: _Body) -> None:
     b.law.derived()
     w.decl("cScale", binding="2*zetaEdge*sqrt(E*rho*massScale)",
            doc="edge damping c_e = cScale*sqrt(V_e/L0_e^2*(V_i + V_j)/4)")
-    _output(w, "mass", binding=f"rho*{lit(float(b.vol.sum()))}")
+    _output(w, "mass", binding=f"rho*{lit(portable.total(b.vol))}")
 
 
 def _emit_inputs(b: _Body) -> None:
@@ -720,7 +721,7 @@ def _emit_object_outputs(b: _Body) -> None:
     """Centre of mass and its velocity, net external force and torque, kinetic energy."""
     w, p, vol = b.w, b.p, b.vol
     N = len(b.X)
-    mass_total = float(vol.sum())
+    mass_total = portable.total(vol)
     for ax in AXES:
         for stem in ("com", "vcom", "fNet", "tNet"):
             _output(w, stem, None, ax)

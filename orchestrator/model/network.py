@@ -13,13 +13,15 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from . import portable
+
 TET_EDGES = np.array([[0, 1], [0, 2], [0, 3], [1, 2], [1, 3], [2, 3]])
 
 
 def tet_volumes(nodes: np.ndarray, tets: np.ndarray) -> np.ndarray:
     """Signed volumes (m^3) of the tetrahedra, positive for positive orientation."""
     a, b, c, d = (nodes[tets[:, i]] for i in range(4))
-    return np.einsum("ij,ij->i", np.cross(b - a, c - a), d - a) / 6.0
+    return portable.dot3(portable.cross3(b - a, c - a), d - a) / 6.0
 
 
 @dataclass(frozen=True)
@@ -49,7 +51,7 @@ class Network:
     @property
     def rest_lengths(self) -> np.ndarray:
         d = self.nodes[self.edges[:, 1]] - self.nodes[self.edges[:, 0]]
-        return np.linalg.norm(d, axis=1)
+        return portable.norm3(d)
 
 
 def lattice_box(n: tuple[int, int, int], size: tuple[float, float, float]) -> tuple[np.ndarray, np.ndarray]:

@@ -33,6 +33,7 @@ import numpy as np
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
+from orchestrator.model import portable
 from orchestrator.model.material import Law, OpCounter, _lin
 
 __all__ = [
@@ -63,6 +64,17 @@ def _gram_basis() -> np.ndarray:
             B[e, a, b] += sign
             B[e, b, a] += sign
     return B
+
+
+def _cauchy_green_basis(Dinv: np.ndarray) -> np.ndarray:
+    """(M, 6, 3, 3) A_k = Dm^-T B_k Dm^-1 from Dinv (M, 3, 3): C = sum_k s_k A_k, summed in a fixed
+    order over the non-zero entries of B_k (no einsum: its SIMD kernels differ between CPUs)."""
+    B = _gram_basis()
+    A = np.zeros((len(Dinv), 6, 3, 3))
+    for k in range(6):
+        for a, b in zip(*np.nonzero(B[k])):
+            A[:, k] += B[k, a, b] * (Dinv[:, a, :, None] * Dinv[:, b, None, :])
+    return A
 
 
 _LEVI = np.zeros((3, 3, 3))
@@ -147,14 +159,18 @@ class TetNetwork:
         tets = np.asarray(tets, np.int64)
         X = nodes[tets]
         Dm = np.stack([X[:, 1] - X[:, 0], X[:, 2] - X[:, 0], X[:, 3] - X[:, 0]], axis=2)  # columns
-        V0 = np.linalg.det(Dm) / 6.0
+        # the generator writes these as literals: machine-independent arithmetic (model/portable.py)
+        V0 = portable.det3(Dm) / 6.0
         if np.any(V0 <= 0):
             raise ValueError(f"{int(np.sum(V0 <= 0))} tetrahedra have non-positive rest volume")
-        Dinv = np.linalg.inv(Dm)
-        A = np.einsum("tai,kab,tbj->tkij", Dinv, _gram_basis(), Dinv)  # (M, 6, 3, 3): C = sum s_k A_k
+        Dinv = portable.inv3(Dm)
+        A = _cauchy_green_basis(Dinv)  # (M, 6, 3, 3): C = sum s_k A_k
         L = np.stack([A[:, :, i, j] for i, j in VOIGT], axis=1)  # (M, 6 voigt, 6 edges)
-        a = np.einsum("tkii->tk", A)
-        Q = np.einsum("tkij,tfji->tkf", A, A)
+        a = A[:, :, 0, 0] + A[:, :, 1, 1] + A[:, :, 2, 2]
+        Q = np.zeros((len(tets), 6, 6))
+        for i in range(3):
+            for j in range(3):
+                Q += A[:, :, None, i, j] * A[:, None, :, j, i]
         M2 = a[:, :, None] * a[:, None, :] - Q
         return cls(nodes, tets, V0, Dinv, L, a, M2, None if surface_faces is None else np.asarray(surface_faces))
 

@@ -27,6 +27,7 @@ from ..grasp.liftable import GraspContacts, paper_grasp
 from ..model import modelgen
 from ..model.interface import AXES, FINGERS, GRASP_BODY_OUTPUTS, TABLE_HEIGHT, fingertip_command, fingertip_start
 from ..model.material import Law, NeoHookean
+from ..model import portable
 from ..model.network import Network
 from ..model.tet_network import TetNetwork
 from ..paths import FMU_DIR
@@ -58,28 +59,29 @@ def point_triangle_distance(p: np.ndarray, tri: np.ndarray) -> float:
     Voronoi regions of the vertices, edges and face (Ericson, Real-Time Collision Detection, 5.1.5)."""
     a, b, c = tri
     ab, ac, ap = b - a, c - a, p - a
-    d1, d2 = ab @ ap, ac @ ap
+    dot, norm = portable.dot3, portable.norm3  # not BLAS: the candidates must not depend on the CPU
+    d1, d2 = dot(ab, ap), dot(ac, ap)
     if d1 <= 0 and d2 <= 0:
-        return float(np.linalg.norm(ap))
+        return float(norm(ap))
     bp = p - b
-    d3, d4 = ab @ bp, ac @ bp
+    d3, d4 = dot(ab, bp), dot(ac, bp)
     if d3 >= 0 and d4 <= d3:
-        return float(np.linalg.norm(bp))
+        return float(norm(bp))
     vc = d1 * d4 - d3 * d2
     if vc <= 0 and d1 >= 0 and d3 <= 0:
-        return float(np.linalg.norm(p - (a + ab * d1 / (d1 - d3))))
+        return float(norm(p - (a + ab * d1 / (d1 - d3))))
     cp = p - c
-    d5, d6 = ab @ cp, ac @ cp
+    d5, d6 = dot(ab, cp), dot(ac, cp)
     if d6 >= 0 and d5 <= d6:
-        return float(np.linalg.norm(cp))
+        return float(norm(cp))
     vb = d5 * d2 - d1 * d6
     if vb <= 0 and d2 >= 0 and d6 <= 0:
-        return float(np.linalg.norm(p - (a + ac * d2 / (d2 - d6))))
+        return float(norm(p - (a + ac * d2 / (d2 - d6))))
     va = d3 * d6 - d5 * d4
     if va <= 0 and (d4 - d3) >= 0 and (d5 - d6) >= 0:
-        return float(np.linalg.norm(p - (b + (c - b) * (d4 - d3) / ((d4 - d3) + (d5 - d6)))))
+        return float(norm(p - (b + (c - b) * (d4 - d3) / ((d4 - d3) + (d5 - d6)))))
     denom = 1.0 / (va + vb + vc)
-    return float(np.linalg.norm(p - (a + ab * vb * denom + ac * vc * denom)))
+    return float(norm(p - (a + ab * vb * denom + ac * vc * denom)))
 
 
 def contact_candidates(nodes: np.ndarray, faces: np.ndarray, paths: list[np.ndarray], R: float,
@@ -160,7 +162,7 @@ def body_fmu(mesh, contacts: GraspContacts, *, R: float = 0.01, options: Closing
     digest = hashlib.sha256(modelica.encode()).hexdigest()
     vol = spec.network.node_volume
     com = (vol[:, None] * spec.nodes).sum(0) / vol.sum()
-    radius = float(np.linalg.norm(spec.nodes - com, axis=1).max())
+    radius = float(portable.norm3(spec.nodes - com).max())
 
     def result(path, key, cached, codegen_s=0.0, compile_s=0.0):
         return BodyFMU(Path(path), key, cached, spec.model_name, shift, float(vol.sum()), radius, spec.contact_facets,
