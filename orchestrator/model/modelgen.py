@@ -382,6 +382,9 @@ class GraspBodySpec:
     law: Law
     finger_starts: tuple[tuple[float, float, float], ...] = ((0.0, 0.0, 0.0),) * 3  # default initial centres
     z_table: float = 0.0
+    #: a shared body (facet candidates of several grasps, :func:`orchestrator.sim.body.body_spec`): a centre
+    #: behind a facet's plane counts over that facet only when it is less than R behind it (see _emit_contact)
+    far_side_guard: bool = False
 
     @property
     def nodes(self) -> np.ndarray:
@@ -603,8 +606,14 @@ def _emit_contact(b: _Body, f: int, facets: tuple[int, ...]) -> None:
         # behind the facet's plane counts only over the facet itself: beside it (a neighbouring
         # facet of a concave region, the far side of a convex edge) the plane says nothing about
         # the body, and R + distance would be a false, huge penetration.
-        w.eq(f"{q}w", f"noEvent(if {q}p > 0 and ({q}d >= 0 or min({q}l0, min({q}l1, {q}l2)) >= 0) then "
-                      f"({q}p/deltaRamp)^4 else 0)")
+        # A shared body (far_side_guard) also lists facets near other grasps' paths, on any side of the body:
+        # a centre more than R behind such a facet's plane is on the far side of the body (its penetration
+        # would be R + the body's thickness), never a contact. The guard is written only into shared bodies,
+        # so the text (and the hash) of every single-grasp body stays as it was.
+        behind = f"min({q}l0, min({q}l1, {q}l2)) >= 0"
+        if b.spec.far_side_guard:
+            behind = f"({behind} and {q}d > -R)"
+        w.eq(f"{q}w", f"noEvent(if {q}p > 0 and ({q}d >= 0 or {behind}) then ({q}p/deltaRamp)^4 else 0)")
         wsum.append(f"{q}w")
         dsum.append(f"{q}w*{q}p")
         for k in range(3):

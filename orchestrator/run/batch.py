@@ -40,7 +40,8 @@ from .inputs import inputs_hash
 from .scenario import MAX_SWEEP_RUNS, STAGES, ScenarioError, _read_yaml, validate
 from .sweeps import expand
 
-__all__ = ["PlannedRun", "BatchResult", "collect", "is_complete", "run_batch", "SUMMARY_COLUMNS", "write_summary_csv"]
+__all__ = ["PlannedRun", "BatchResult", "collect", "is_complete", "run_batch", "map_tasks", "SUMMARY_COLUMNS",
+           "write_summary_csv"]
 
 SUMMARY_COLUMNS = ["scenario", "status", "stable", "f1_N", "f2_N", "f3_N", "Q1", "Q2_mm", "epsilon",
                    "method", "increments", "equilibrium_pseudo_time_s", "executed", "settle_err_max_pct", "object_slip_mm", "robustness_passed",
@@ -222,16 +223,17 @@ def _worker_terminate(signum, frame):
     raise SystemExit(128 + signum)
 
 
-def _run_in_worker(doc: dict, source: str, base_dir: str, out_root: str) -> dict:
-    """run_one in a local worker; once terminating, the process exits instead of taking the next run."""
+def _in_worker(fn, *args):
+    """``fn(*args)`` in a local worker; once terminating, the process exits instead of taking the next task."""
     import os
 
     try:
-        return run_one(doc, source, base_dir, out_root, ("queue", _WORKER["queue"]))
+        return fn(*args)
     except BaseException:
         if _WORKER.get("terminating"):
             os._exit(143)
         raise
+
 
 
 def run_one(doc: dict, source: str, base_dir: str, out_root: str, channel=None) -> dict:
@@ -376,36 +378,35 @@ def run_batch(targets: list[str], *, out_root: str | Path = "results", jobs: int
     return BatchResult(ordered, csv_path, time.perf_counter() - t0, interrupted)
 
 
-def _run_local(todo, out_root: Path, jobs: int, scheduler, display):
-    """Run ``todo`` on spawned worker processes; yields (index, row) as runs finish. Closing the
-    generator early (an interrupt) terminates the workers (SIGTERM, then SIGKILL after a grace
-    period) and reaps them."""
+def _local_map(fn, tasks: list[tuple], jobs: int, tick=None):
+    """``fn(*task)`` for every task on ``jobs`` spawned worker processes; yields (task index, result,
+    exception or None) as tasks finish, and calls ``tick(progress queue)`` every 0.2 s. Closing the
+    generator early (an interrupt) terminates the workers (SIGTERM, then SIGKILL after a grace period)
+    and reaps them."""
     import multiprocessing as mp
     import os
     from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 
-    if scheduler:
-        raise InputError("a scheduler address needs --executor dask", field="scheduler")
     ctx = mp.get_context("spawn")  # no forked copies of pinocchio/fmpy/gmsh state
     q = ctx.Queue()
-    pool = ProcessPoolExecutor(max_workers=min(jobs, len(todo)), mp_context=ctx, initializer=_worker_init,
+    pool = ProcessPoolExecutor(max_workers=max(1, min(jobs, len(tasks))), mp_context=ctx, initializer=_worker_init,
                                initargs=(q, os.getpid()))
     finished = False
     try:
-        futures = {pool.submit(_run_in_worker, run.doc, run.source, run.base_dir, str(out_root)): i for i, run in todo}
+        futures = {pool.submit(_in_worker, fn, *task): i for i, task in enumerate(tasks)}
         pending = set(futures)
         while pending:
             done, pending = wait(pending, timeout=0.2, return_when=FIRST_COMPLETED)
-            _drain(q, display)
-            for fut in done:
-                i = futures[fut]
+            if tick is not None:
+                tick(q)
+            for fut in sorted(done, key=futures.get):
                 try:
-                    row = fut.result()
-                except Exception as exc:  # the worker process died
-                    run = dict(todo)[i]
-                    row = _row(run.name, None, source=run.source, reason=f"worker failed: {exc!r}", failed_stage="worker")
-                yield i, row
-        _drain(q, display)
+                    result, error = fut.result(), None
+                except Exception as exc:  # the worker process died, or fn raised
+                    result, error = None, exc
+                yield futures[fut], result, error
+        if tick is not None:
+            tick(q)
         finished = True
     finally:
         if not finished:
@@ -413,6 +414,88 @@ def _run_local(todo, out_root: Path, jobs: int, scheduler, display):
         pool.shutdown(wait=finished, cancel_futures=True)
         q.close()
         q.cancel_join_thread()
+
+
+def _dask_map(fn, tasks: list[tuple], jobs: int, scheduler: str | None = None, *, keys=None, on_event=None):
+    """``fn(*task)`` for every task on dask.distributed (a LocalCluster of ``jobs`` single-threaded worker
+    processes, or the cluster at ``scheduler``); yields (task index, result, exception or None) as tasks
+    finish. ``on_event``: a callback for the worker events of :data:`PROGRESS_TOPIC`."""
+    try:
+        from distributed import Client, LocalCluster, as_completed
+    except ImportError:
+        raise InputError("the dask executor needs dask.distributed: pip install 'softgrasp[distributed]'",
+                         field="executor") from None
+    cluster = None
+    if scheduler:
+        client = Client(scheduler)
+    else:
+        cluster = LocalCluster(n_workers=max(1, min(jobs, len(tasks))), threads_per_worker=1, processes=True,
+                               dashboard_address=None)
+        client = Client(cluster)
+    try:
+        if on_event is not None:
+            client.subscribe_topic(PROGRESS_TOPIC, on_event)
+        futures = {client.submit(fn, *task, pure=False, **({"key": keys[i]} if keys else {})): i
+                   for i, task in enumerate(tasks)}
+        for fut in as_completed(list(futures)):
+            try:
+                result, error = fut.result(), None
+            except Exception as exc:
+                result, error = None, exc
+            yield futures[fut], result, error
+    finally:
+        if on_event is not None:
+            try:
+                client.unsubscribe_topic(PROGRESS_TOPIC)
+            except Exception:
+                pass
+        client.close()
+        if cluster is not None:
+            cluster.close()
+
+
+def map_tasks(fn, tasks: list[tuple], *, jobs: int = 2, executor: str = "local", scheduler: str | None = None):
+    """``fn(*task)`` for every task on the batch executors (``local``: spawned processes; ``dask``:
+    dask.distributed), ``jobs`` at a time; returns the results in task order. ``fn`` must be importable
+    by the workers (a module-level function); an exception of a task is raised here. Used by the
+    ranking of grasp candidates (:mod:`orchestrator.run.ranking`)."""
+    if jobs < 1:
+        raise InputError(f"must be at least 1, got {jobs}", field="jobs")
+    if executor not in ("local", "dask"):
+        raise InputError(f"must be local or dask, got {executor!r}", field="executor")
+    if not tasks:
+        return []
+    out: dict[int, object] = {}
+    gen = _local_map(fn, tasks, jobs) if executor == "local" else _dask_map(fn, tasks, jobs, scheduler)
+    try:
+        for i, result, error in gen:
+            if error is not None:
+                raise error
+            out[i] = result
+    finally:
+        gen.close()
+    return [out[i] for i in range(len(tasks))]
+
+
+def _run_local(todo, out_root: Path, jobs: int, scheduler, display):
+    """Run ``todo`` on spawned worker processes; yields (index, row) as runs finish (see :func:`_local_map`)."""
+    if scheduler:
+        raise InputError("a scheduler address needs --executor dask", field="scheduler")
+    tasks = [(run.doc, run.source, run.base_dir, str(out_root)) for _i, run in todo]
+    gen = _local_map(_run_in_worker_task, tasks, jobs, tick=lambda q: _drain(q, display))
+    try:
+        for k, row, error in gen:
+            i, run = todo[k]
+            if error is not None:  # the worker process died
+                row = _row(run.name, None, source=run.source, reason=f"worker failed: {error!r}", failed_stage="worker")
+            yield i, row
+    finally:
+        gen.close()
+
+
+def _run_in_worker_task(doc: dict, source: str, base_dir: str, out_root: str) -> dict:
+    """run_one in a local worker (called through :func:`_in_worker`), its progress through the worker's queue."""
+    return run_one(doc, source, base_dir, out_root, ("queue", _WORKER["queue"]))
 
 
 def _stop_workers(ctx, grace: float = 5.0) -> None:
@@ -444,46 +527,28 @@ def _drain(q, display) -> None:
 
 
 def _run_dask(todo, out_root: Path, jobs: int, scheduler, display):
-    try:
-        from distributed import Client, LocalCluster, as_completed
-    except ImportError:
-        raise InputError("the dask executor needs dask.distributed: pip install 'softgrasp[distributed]'",
-                         field="executor") from None
-    cluster = None
-    if scheduler:
-        client = Client(scheduler)
-    else:
-        cluster = LocalCluster(n_workers=min(jobs, len(todo)), threads_per_worker=1, processes=True,
-                               dashboard_address=None)
-        client = Client(cluster)
+    """Run ``todo`` on dask.distributed; yields (index, row) as runs finish (see :func:`_dask_map`)."""
     events: queue_mod.Queue = queue_mod.Queue()
+
+    def show():
+        while not events.empty():
+            ev = events.get_nowait()
+            if isinstance(ev, dict):
+                display.event(ev.get("name", "?"), ev.get("stage", "?"))
+
+    tasks = [(run.doc, run.source, run.base_dir, str(out_root), ("dask", PROGRESS_TOPIC)) for _i, run in todo]
+    keys = [f"softgrasp-{run.name}-{i}" for i, run in todo]
+    gen = _dask_map(run_one, tasks, jobs, scheduler, keys=keys,
+                    on_event=lambda ev: events.put(ev[1] if isinstance(ev, tuple) else ev))
     try:
-        client.subscribe_topic(PROGRESS_TOPIC, lambda ev: events.put(ev[1] if isinstance(ev, tuple) else ev))
-        futures = {}
-        for i, run in todo:
-            fut = client.submit(run_one, run.doc, run.source, run.base_dir, str(out_root), ("dask", PROGRESS_TOPIC),
-                                pure=False, key=f"softgrasp-{run.name}-{i}")
-            futures[fut] = i
-        for fut in as_completed(list(futures)):
-            while not events.empty():
-                ev = events.get_nowait()
-                if isinstance(ev, dict):
-                    display.event(ev.get("name", "?"), ev.get("stage", "?"))
-            i = futures[fut]
-            try:
-                row = fut.result()
-            except Exception as exc:
-                run = dict(todo)[i]
-                row = _row(run.name, None, source=run.source, reason=f"worker failed: {exc!r}", failed_stage="worker")
+        for k, row, error in gen:
+            show()
+            i, run = todo[k]
+            if error is not None:
+                row = _row(run.name, None, source=run.source, reason=f"worker failed: {error!r}", failed_stage="worker")
             yield i, row
     finally:
-        try:
-            client.unsubscribe_topic(PROGRESS_TOPIC)
-        except Exception:
-            pass
-        client.close()
-        if cluster is not None:
-            cluster.close()
+        gen.close()
 
 
 def write_summary_csv(rows: list[dict], path: Path) -> Path:

@@ -45,11 +45,12 @@ from typing import Callable
 
 import numpy as np
 
-from ..errors import BuildError, InputError
+from ..errors import BuildError, InputError, SoftGraspError
 from .resolve import RunOptions, resolve
 from .scenario import STAGES, Scenario, load_scenario
 
 __all__ = ["ObjectModel", "Grasp", "ArmPlan", "ClosingStage", "RunReport", "prepare_object", "synthesize_grasp",
+           "candidate_grasps",
            "plan_hand", "plan_arm", "check_body_fmu", "run_closing", "run_execution_stage", "run_scenario", "run_file", "check_execution",
            "RESULT_FILES", "EXECUTION_FILES", "ROBUSTNESS_FILES"]
 
@@ -138,9 +139,43 @@ class Grasp:
 
 def synthesize_grasp(run: RunOptions | Scenario, obj: ObjectModel) -> Grasp:
     """Algorithm 1 on the mesh's (pre-selected) surface points."""
-    from ..grasp.synthesis import SynthesisConstraints, Weights, synthesize
+    run = _options(run)
+    syn, sel = _synthesis(run, obj)
+    idx = tuple(int(sel[i]) for i in syn.indices)
+    return Grasp(syn, idx, obj.points[list(idx)], obj.normals[list(idx)], int(len(sel)))
+
+
+def candidate_grasps(run: RunOptions | Scenario, obj: ObjectModel, n: int) -> list[Grasp]:
+    """Algorithm 1's ``n`` best triangles (fewer when fewer pass the constraints), best first, each as
+    the Grasp :func:`synthesize_grasp` would give if it were the best (the first one is that grasp)."""
+    import dataclasses
+
+    from ..grasp.quality import grasp_quality
 
     run = _options(run)
+    syn, sel = _synthesis(run, obj, n_runner_up=max(0, n - 1))
+    pts = obj.points[sel]
+    length = syn.quality.torque_length_m if syn.quality is not None else None
+    out = []
+    for k, cand in enumerate(syn.candidates[:n]):
+        idx = tuple(int(sel[i]) for i in cand.indices)
+        if k == 0:
+            one = syn
+        else:
+            p = pts[list(cand.indices)].copy()
+            quality = None if syn.quality is None else grasp_quality(
+                p, -obj.normals[list(idx)], mu=syn.quality.mu, n_edges=syn.quality.n_edges, center=obj.com,
+                torque_length=length)
+            one = dataclasses.replace(syn, indices=cand.indices, points=p, centroid=p.mean(axis=0), q1=cand.q1,
+                                      q2=cand.q2, score=cand.score, runners_up=(), quality=quality)
+        out.append(Grasp(one, idx, obj.points[list(idx)], obj.normals[list(idx)], int(len(sel))))
+    return out
+
+
+def _synthesis(run: RunOptions, obj: ObjectModel, n_runner_up: int = 5):
+    """Algorithm 1 on the pre-selected surface points: (GraspSynthesis, indices of those points)."""
+    from ..grasp.synthesis import SynthesisConstraints, Weights, synthesize
+
     s = run.synthesis
     if s.max_normal_tilt is None:
         sel = np.arange(len(obj.points))
@@ -162,11 +197,10 @@ def synthesize_grasp(run: RunOptions | Scenario, obj: ObjectModel) -> Grasp:
         max_side=s.max_side, max_normal_deviation=s.max_normal_deviation, min_holding=s.min_holding, reach=reach)
     try:
         syn = synthesize(pts, obj.com, normals=nrm, q1_max=s.q1_max, criterion=s.criterion,
-                         weights=Weights(**s.weights), constraints=cons, mu=s.mu)
+                         weights=Weights(**s.weights), constraints=cons, mu=s.mu, n_runner_up=n_runner_up)
     except InputError as exc:
         raise run.error(f"no grasp: {exc}", "synthesis") from None
-    idx = tuple(int(sel[i]) for i in syn.indices)
-    return Grasp(syn, idx, obj.points[list(idx)], obj.normals[list(idx)], int(len(sel)))
+    return syn, sel
 
 
 # ------------------------------------------------------------------------------------------ hand
@@ -388,19 +422,35 @@ def run_scenario(scn: RunOptions | Scenario, out_root: str | Path | None = None,
     if run.execution is not None:
         timed("execution_check", check_execution, run)  # the controller's design, before any stage
     obj = timed("mesh", prepare_object, run)
-    syn = timed("synthesis", synthesize_grasp, run, obj)
-    if last >= 3:
-        check_body_fmu(run, obj, syn)  # before the other stages: a body to build needs the compiler
-    stages: dict = {"object": obj, "synthesis": syn}
-    grasp = plan = clo = None
-    if last >= 1:
-        grasp = stages["pregrasp"] = timed("pregrasp", plan_hand, run, obj, syn)
-    if last >= 2:
-        plan = stages["arm"] = timed("arm", plan_arm, run, obj, grasp)
-    if last >= 3:
-        clo = stages["closing"] = timed("fmu", run_closing, run, obj, syn, grasp, progress=say)
-        timings["closing"] = round(timings.pop("fmu") - clo.build_s, 3)
-        timings["fmu"] = round(clo.build_s, 3)
+    ranking = None
+    if run.synthesis.rank_by == "closing" and last >= 3:
+        # the K best reachable candidates, each closed on one shared body: the chosen one is the run's grasp
+        from .ranking import rank_candidates
+
+        rt: dict = {}
+        ranking = timed("ranking", rank_candidates, run, obj, progress=say, timings=rt)
+        best = ranking.best
+        syn, grasp, plan = best.grasp, best.hand, best.arm
+        clo = ClosingStage(ranking.fmu, best.contacts, best.result, best.paths, rt["fmu"], best.path_depth)
+        timings.update(synthesis=rt["candidates"], fmu=rt["fmu"], closing=rt["closings"])
+        stages: dict = {"object": obj, "synthesis": syn, "pregrasp": grasp, "arm": plan, "closing": clo,
+                        "ranking": ranking}
+        if best.result is None:  # the best candidate's closing itself failed: nothing to report as the run's closing
+            raise SoftGraspError(f"{run.source or run.name}: no candidate could be closed: {best.error}")
+    else:
+        syn = timed("synthesis", synthesize_grasp, run, obj)
+        if last >= 3:
+            check_body_fmu(run, obj, syn)  # before the other stages: a body to build needs the compiler
+        stages = {"object": obj, "synthesis": syn}
+        grasp = plan = clo = None
+        if last >= 1:
+            grasp = stages["pregrasp"] = timed("pregrasp", plan_hand, run, obj, syn)
+        if last >= 2:
+            plan = stages["arm"] = timed("arm", plan_arm, run, obj, grasp)
+        if last >= 3:
+            clo = stages["closing"] = timed("fmu", run_closing, run, obj, syn, grasp, progress=say)
+            timings["closing"] = round(timings.pop("fmu") - clo.build_s, 3)
+            timings["fmu"] = round(clo.build_s, 3)
     exe_info = None
     if clo is not None and run.execution is not None:
         exe_info = _execution(run, clo, stages, timings, say)
@@ -412,11 +462,19 @@ def run_scenario(scn: RunOptions | Scenario, out_root: str | Path | None = None,
     else:
         status = "execution_error" if exe_info is not None and exe_info["status"] == "error" else "complete"
     summary = build_summary(run, obj, syn, grasp, plan, clo, timings, status, stop)
+    if ranking is not None:
+        summary["ranking"] = ranking.summary()
+    elif run.synthesis.rank_by == "closing":
+        summary["ranking"] = {"rank_by": "closing", "ranked": False,
+                              "why": f"not ranked: the run stops after {stop}, before the closing; the grasp is "
+                                     "Algorithm 1's best"}
+        summary["warnings"].append("synthesis.rank_by closing needs the closing stage: the grasp is Algorithm 1's best")
     if exe_info is not None:
         summary["execution"] = exe_info
     if write:
         say("write")
-        out_dir = write_results(run, summary, obj, syn, grasp, plan, clo, out_dir, exe=stages.get("execution"))
+        out_dir = write_results(run, summary, obj, syn, grasp, plan, clo, out_dir, exe=stages.get("execution"),
+                                ranking=ranking)
     return RunReport(run.name, summary["status"], summary, out_dir, stages)
 
 

@@ -75,7 +75,7 @@ def _scenario_copy(scn: Scenario, tmp: Path) -> dict:
     return doc
 
 
-def write_results(run: RunOptions, summary, obj, syn, grasp, plan, clo, out_dir: Path, *, exe=None) -> Path:
+def write_results(run: RunOptions, summary, obj, syn, grasp, plan, clo, out_dir: Path, *, exe=None, ranking=None) -> Path:
     """Write everything into a temporary sibling directory, then rename it to ``out_dir``."""
     import yaml
 
@@ -114,6 +114,10 @@ def write_results(run: RunOptions, summary, obj, syn, grasp, plan, clo, out_dir:
             if run.plots:
                 _plot_closing(tmp / "closing.png", clo, grasp)
                 files.append("closing.png")
+        if ranking is not None:
+            from .ranking import write_ranking
+
+            files += write_ranking(tmp, ranking, obj, obj.label, plots=run.plots)
         if clo is not None and run.animation:
             from .animation import write_animation
 

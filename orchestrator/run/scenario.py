@@ -363,6 +363,23 @@ class Synthesis(_Strict):
                                                     "weighted: see `weights`")
     weights: Weights = Field(Weights(), description="weights of the weighted criterion")
     constraints: Constraints = Field(Constraints(), description="filters on candidate triangles")
+    rank_by: Literal["geometry", "closing"] = Field(
+        "geometry", description="geometry (default): the grasp is Algorithm 1's best triangle (the paper); closing: "
+        "the `candidates` best triangles that pass the constraints and that the hand and the arm reach are each "
+        "closed and lift-checked on one shared body FMU, and the grasp is the first by: stable in the lift check, "
+        "(with rank_robustness) stable in every perturbed case, smallest total threshold force, largest holding "
+        "margin, smallest peak penetration, Algorithm-1 rank (README, 'Ranking grasps by their closing'; "
+        "candidates.csv and candidates.md in the result)")
+    candidates: int = Field(8, ge=1, le=64, description="rank_by closing: how many Algorithm-1 candidates are closed",
+                            json_schema_extra={"unit": "1"})
+    rank_workers: int = Field(2, ge=1, le=64, description="rank_by closing: worker processes closing the candidates "
+                              "in parallel (1: one after the other in the run's own process)",
+                              json_schema_extra={"unit": "1"})
+    rank_executor: Literal["local", "dask"] = Field("local", description="rank_by closing: the batch executor of the "
+                                                    "closings (local processes, or a local dask.distributed cluster)")
+    rank_robustness: bool = Field(False, description="rank_by closing: also close every candidate with E and mu "
+                                  "perturbed by -+20 % (four more closings each, no new FMU build) and prefer the "
+                                  "candidates stable in all of them")
 
 
 class Simulation(_Strict):

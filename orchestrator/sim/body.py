@@ -13,6 +13,7 @@ table height, read per-finger and object quantities. The closing
 from __future__ import annotations
 
 import hashlib
+import itertools
 import math
 from dataclasses import dataclass
 from pathlib import Path
@@ -97,6 +98,17 @@ def contact_candidates(nodes: np.ndarray, faces: np.ndarray, paths: list[np.ndar
     return tuple(out)
 
 
+def finger_order(reference: GraspContacts, contacts: GraspContacts) -> tuple[int, int, int]:
+    """The order of ``contacts`` that puts each near the reference's contact of the same finger: ``perm``
+    with finger j taking contact ``perm[j]``, the smallest sum of squared distances (m^2) between
+    ``reference.points[j]`` and ``contacts.points[perm[j]]`` (ties: the first permutation in lexicographic
+    order). Grasps of one shared body in this order need few extra facet candidates per finger."""
+    ref, pts = np.asarray(reference.points, float), np.asarray(contacts.points, float)
+    best = min(itertools.permutations(range(3)),
+               key=lambda p: (float(sum(np.sum((ref[j] - pts[p[j]]) ** 2) for j in range(3))), p))
+    return tuple(int(i) for i in best)
+
+
 def straight_paths(contacts: GraspContacts, R: float, gap: float, depth: float, n: int = 9) -> list[np.ndarray]:
     """Fingertip-centre paths along the inward normals: from R + gap outside to ``depth`` inside."""
     s = np.linspace(-(R + gap), depth - R, n)
@@ -119,35 +131,54 @@ class BodyFMU:
     candidates: tuple
     codegen_s: float
     compile_s: float
+    far_side_guard: bool = False  # a shared body (several grasps): see modelgen.GraspBodySpec.far_side_guard
+    grasps: int = 1               # how many grasps' facet candidates the body carries
 
 
-def body_spec(mesh, contacts: GraspContacts, *, R: float, gap: float, max_depth: float, law: Law = NeoHookean(),
+def _grasps(contacts) -> list[GraspContacts]:
+    """One grasp (GraspContacts) or several (a sequence of them: a shared body) as a list."""
+    return [contacts] if isinstance(contacts, GraspContacts) else list(contacts)
+
+
+def body_spec(mesh, contacts, *, R: float, gap: float, max_depth: float, law: Law = NeoHookean(),
               margin: float = CANDIDATE_MARGIN, table_band: float = TABLE_BAND,
               name: str = "GraspBody") -> tuple[modelgen.GraspBodySpec, float]:
     """What the body model of ``mesh`` for ``contacts`` is generated from, and the object frame's
     shift onto the table (m). ``law`` gives the body law's structure (its parameter values are
-    the FMU's defaults). BodyMeshError when a tetrahedron has no positive volume."""
+    the FMU's defaults). BodyMeshError when a tetrahedron has no positive volume.
+
+    ``contacts``: one grasp (GraspContacts), or a sequence of grasps that share one body (the
+    candidates of a ranking, each in its FMU finger order, :func:`finger_order`): finger f's facet
+    candidates are then the union over the grasps of the facets near their finger-f paths, the
+    fingertips' default starts are the first grasp's (they are FMU parameters: every closing sets
+    its own) and the model carries the far-side guard (modelgen.GraspBodySpec.far_side_guard). One
+    grasp, or a sequence of one, gives exactly the single-grasp body."""
+    grasps = _grasps(contacts)
+    if not grasps:
+        raise ValueError("body_spec needs at least one grasp")
     nodes, shift = on_table(np.asarray(mesh.nodes))
     faces = np.asarray(mesh.surface_faces)
-    moved = GraspContacts(contacts.points + np.array([0, 0, shift]), contacts.normals)
-    paths = straight_paths(moved, R, gap, max_depth)
-    cands = contact_candidates(nodes, faces, paths, R, margin)
+    moved = [GraspContacts(g.points + np.array([0, 0, shift]), g.normals) for g in grasps]
+    per_grasp = [contact_candidates(nodes, faces, straight_paths(m, R, gap, max_depth), R, margin) for m in moved]
+    cands = tuple(tuple(sorted(set().union(*(c[f] for c in per_grasp)))) for f in range(3))
     table = tuple(int(i) for i in np.flatnonzero(nodes[:, 2] < table_band))
-    starts = tuple(tuple(float(x) for x in moved.points[f] + (R + gap) * moved.normals[f]) for f in range(3))
+    starts = tuple(tuple(float(x) for x in moved[0].points[f] + (R + gap) * moved[0].normals[f]) for f in range(3))
     tets = np.asarray(mesh.tets)
     try:
         TetNetwork.from_arrays(nodes, tets)
     except ValueError as exc:  # a broken mesh: well posed for any mesh of positive tetrahedra
         raise BodyMeshError(f"the mesh cannot carry the body law: {exc}") from None
     network = Network.from_tets(nodes, tets)
-    spec = modelgen.GraspBodySpec(name, network, tets, faces, cands, table, law, finger_starts=starts)
+    spec = modelgen.GraspBodySpec(name, network, tets, faces, cands, table, law, finger_starts=starts,
+                                  far_side_guard=len(grasps) > 1)
     return spec, shift
 
 
-def body_fmu(mesh, contacts: GraspContacts, *, R: float = 0.01, options: ClosingOptions = ClosingOptions(),
+def body_fmu(mesh, contacts, *, R: float = 0.01, options: ClosingOptions = ClosingOptions(),
              law: Law = NeoHookean(), out: Path | None = None, cache_dir: Path | None = None,
              opt: str = DEFAULT_OPT) -> BodyFMU:
-    """Generate and build (or reuse) the grasp-body FMU for ``mesh`` and ``contacts``.
+    """Generate and build (or reuse) the grasp-body FMU for ``mesh`` and ``contacts`` (one grasp, or a
+    sequence of grasps sharing one body: :func:`body_spec`).
 
     Reused as they are: a committed FMU in ``fmus/`` built from the same Modelica text, or a valid
     cached build (``cache_dir``, default ``<cache>/fmus``). Cache key: the generated Modelica text
@@ -164,7 +195,7 @@ def body_fmu(mesh, contacts: GraspContacts, *, R: float = 0.01, options: Closing
 
     def result(path, key, cached, codegen_s=0.0, compile_s=0.0):
         return BodyFMU(Path(path), key, cached, spec.model_name, shift, float(vol.sum()), radius, spec.contact_facets,
-                       codegen_s, compile_s)
+                       codegen_s, compile_s, spec.far_side_guard, len(_grasps(contacts)))
 
     if out is None:
         for committed in sorted(FMU_DIR.glob("*.fmu")):
@@ -176,7 +207,7 @@ def body_fmu(mesh, contacts: GraspContacts, *, R: float = 0.01, options: Closing
     return result(report.fmu, report.key, report.cached, report.codegen_s, report.compile_s)
 
 
-def needs_build(mesh, contacts: GraspContacts, *, R: float = 0.01, options: ClosingOptions = ClosingOptions(),
+def needs_build(mesh, contacts, *, R: float = 0.01, options: ClosingOptions = ClosingOptions(),
                 law: Law = NeoHookean(), cache_dir: Path | None = None, opt: str = DEFAULT_OPT) -> bool:
     """Whether :func:`body_fmu` would have to build this body: no committed FMU in ``fmus/`` from the same
     Modelica text and no valid cached build (the same look-ups as :func:`body_fmu`, nothing is built).

@@ -252,7 +252,8 @@ class _ContactMirror:
     the surface point under the fingertip (the interpolation that defines the model's ``vs{f}``).
     The contact force law is not mirrored: the FMU evaluates it."""
 
-    def __init__(self, faces: np.ndarray, candidates, R: float, ramp: float):
+    def __init__(self, faces: np.ndarray, candidates, R: float, ramp: float, far_side_guard: bool = False):
+        self.far_side_guard = bool(far_side_guard)
         faces = np.asarray(faces)
         self.tri = np.concatenate([faces[list(c)].astype(int).reshape(-1, 3) for c in candidates])
         self.finger = np.concatenate([np.full(len(c), f) for f, c in enumerate(candidates)]).astype(int)
@@ -289,7 +290,10 @@ class _ContactMirror:
         dist = np.sqrt((rv * rv).sum(1))
         s = np.where(d >= 0, 1.0, -1.0)
         p = self.R - s * dist
-        valid = (p > 0) & ((d >= 0) | (L.min(axis=1) >= 0))
+        behind = L.min(axis=1) >= 0
+        # a shared body: a centre more than R behind the plane is on the far side of the body
+        far = d <= -self.R if self.far_side_guard else np.zeros(len(d), bool)
+        valid = (p > 0) & ((d >= 0) | (behind & ~far))
         wt = np.where(valid, (np.maximum(p, 0.0) / self.ramp) ** 4, 0.0)
         W = self._sum(wt)
         on = W > 1e-12
@@ -299,7 +303,7 @@ class _ContactMirror:
         n[~on] = 0.0
         delta = np.where(on, self._sum(wt * p) / Wsafe, 0.0)
         coef = (wt / Wsafe[self.finger])[:, None] * lam
-        return {"on": on, "n": n, "delta": delta, "coef": coef, "p": p}
+        return {"on": on, "n": n, "delta": delta, "coef": coef, "p": np.where(far, -np.inf, p)}
 
     def surface_shift(self, geo: dict, du: np.ndarray) -> np.ndarray:
         """Displacement (3, 3), m, of the surface point under each fingertip for node displacements
@@ -382,7 +386,7 @@ class _StaticBody:
         if np.abs(com - com_mesh).max() > 1e-9:
             raise SoftGraspError(f"{fmu.path.name}: the mesh does not match the FMU (centre of mass)")
         self.mass3 = self._node_masses()
-        self.mirror = _ContactMirror(mesh.surface_faces, fmu.candidates, self.R, p["deltaRamp"])
+        self.mirror = _ContactMirror(mesh.surface_faces, fmu.candidates, self.R, p["deltaRamp"], fmu.far_side_guard)
         # the facet weights are locals a post-processed FMU does not list (issue 17): there the
         # candidates are those of the source the FMU was found by (body_fmu matches its hash)
         facet_locals = any(re.fullmatch(r"f\dt\d+w", name) for name in me.vr)
