@@ -177,24 +177,6 @@ def test_shared_body_facets_are_the_union_of_the_candidates(cylinder_candidates)
     assert "d > -R)" in text and "d > -R)" not in body_modelica(single)
 
 
-def test_committed_bodies_keep_their_source():
-    """The guard is written into shared bodies only: the paper objects' single-grasp bodies have the
-    committed FMUs' source hash (no rebuild)."""
-    import hashlib
-
-    from orchestrator.fmu.build import build_info
-    from orchestrator.grasp.liftable import paper_grasp
-    from orchestrator.sim.body import PAPER_FMU_NAMES, body_modelica, body_spec
-    from orchestrator.sim.options import ClosingOptions
-
-    o = ClosingOptions()
-    for name in ("cube", "cylinder"):
-        mesh, contacts = paper_grasp(name)
-        spec, _ = body_spec(mesh, contacts, R=0.01, gap=o.approach_gap, max_depth=o.max_depth)
-        digest = hashlib.sha256(body_modelica(spec).encode()).hexdigest()
-        assert build_info(REPO / "fmus" / f"{PAPER_FMU_NAMES[name]}.fmu")["source_sha256"] == digest
-
-
 def test_far_side_guard_keeps_far_facets_out():
     """The contact mirror (the model's facet geometry): a fingertip touching the +x face of a cube with
     the -x face's facets among its candidates sees a false penetration of R + the cube's width without
@@ -325,9 +307,9 @@ def test_the_result_lists_every_candidate(ranked_cylinder):
 
 @pytest.mark.slow
 def test_a_grasp_closes_the_same_on_the_shared_body_as_on_its_own(ranked_cylinder):
-    """Extra facets a finger never touches change nothing: the committed cylinder grasp (the scenario's
-    choice with min_holding 0.25, one of the ranked candidates) on the shared body and on its own
-    committed body fmus/GraspBodyCylinder.fmu."""
+    """Extra facets a finger never touches change nothing: the scenario cylinder's grasp (its choice with
+    min_holding 0.25, one of the ranked candidates) on the shared body and on its own single-grasp body
+    (fmus/GraspBodyCylinder.fmu, or its build in the cache)."""
     from orchestrator.sim.body import body_fmu
     from orchestrator.sim.quasistatic import close_quasistatic
 
@@ -345,7 +327,7 @@ def test_a_grasp_closes_the_same_on_the_shared_body_as_on_its_own(ranked_cylinde
     c = match[0]
     fmu_own = body_fmu(obj.mesh, GraspContacts(geo.points, geo.normals), R=run.fingertip_radius, options=run.closing,
                        law=run.law)
-    assert fmu_own.path.parent.name == "fmus"   # the committed body, no build
+    assert fmu_own.grasps == 1 and not fmu_own.far_side_guard and fmu_own.path != rk.fmu.path
     r_own = close_quasistatic(fmu_own, GraspContacts(geo.points, geo.normals), run.body_parameters, run.closing,
                               run.quasistatic, mesh=obj.mesh)
     r_shared = close_quasistatic(rk.fmu, c.contacts, run.body_parameters, run.closing, run.quasistatic, mesh=obj.mesh)

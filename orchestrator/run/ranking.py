@@ -140,16 +140,39 @@ def prepare_candidates(run, obj, k: int, *, progress=None) -> tuple[list[Candida
     """Algorithm 1's best triangles in order, each put in the first reachable one's finger order, with
     its hand pregrasp and arm plan, until ``k`` are reachable (or Algorithm 1 has no more within
     ``_LOOK_AHEAD * k``): (candidates, skipped ones with the reason)."""
-    from ..sim.body import finger_order
-    from .pipeline import Grasp, candidate_grasps, plan_arm, plan_hand
+    from .pipeline import candidate_grasps
 
-    grasps = candidate_grasps(run, obj, _LOOK_AHEAD * k)
     out: list[CandidateRun] = []
     skipped: list[dict] = []
-    reference = None
-    for n, g in enumerate(grasps):
-        if len(out) >= k:
+    grasps: list = []
+    want = k
+    while True:  # Algorithm 1's next best, as many as are still missing (up to _LOOK_AHEAD * k in all)
+        more = candidate_grasps(run, obj, want)
+        fresh = list(enumerate(more))[len(grasps):]
+        grasps = more
+        if _take(run, obj, fresh, k, out, skipped, reference_of(out), progress) or len(more) < want \
+                or want >= _LOOK_AHEAD * k:
             break
+        want = min(_LOOK_AHEAD * k, want + 2 * (k - len(out)))
+    if not out:
+        raise run.error(f"no grasp to rank: none of Algorithm 1's {len(grasps)} best triangles is reachable by the "
+                        f"hand and the arm ({skipped[0]['reason'] if skipped else 'none found'})", "synthesis")
+    return out, skipped
+
+
+def reference_of(cands: list[CandidateRun]):
+    """The contacts every candidate's finger order follows: the first candidate's (None before it)."""
+    return cands[0].contacts if cands else None
+
+
+def _take(run, obj, grasps, k, out, skipped, reference, progress) -> bool:
+    """Plan the hand and the arm for each (synthesis rank, Grasp) until ``k`` are reachable; True then."""
+    from ..sim.body import finger_order
+    from .pipeline import plan_arm, plan_hand
+
+    for n, g in grasps:
+        if len(out) >= k:
+            return True
         order = (0, 1, 2) if reference is None else finger_order(reference, _contacts(g))
         if order != (0, 1, 2):
             g = _reordered(g, order)
@@ -164,10 +187,7 @@ def prepare_candidates(run, obj, k: int, *, progress=None) -> tuple[list[Candida
         out.append(CandidateRun(len(out), n, g, order, hand, arm))
         if progress:
             progress(f"candidate {len(out)}/{k}")
-    if not out:
-        raise run.error(f"no grasp to rank: none of Algorithm 1's {len(grasps)} best triangles is reachable by the "
-                        f"hand and the arm ({skipped[0]['reason'] if skipped else 'none found'})", "synthesis")
-    return out, skipped
+    return len(out) >= k
 
 
 def _contacts(g):
