@@ -56,12 +56,6 @@ def c_lines(fmu: Path) -> int:
         return sum(z.read(n).count(b"\n") for n in z.namelist() if n.startswith("sources/") and n.endswith(".c"))
 
 
-def build_record(fmu: Path) -> dict:
-    from orchestrator.fmu.build import build_info
-
-    return build_info(fmu)
-
-
 def bench(name: str, k: int, workers: int, sequential: bool) -> dict:
     run = scenario(name, k, workers)
     obj = prepare_object(run)
@@ -71,9 +65,16 @@ def bench(name: str, k: int, workers: int, sequential: bool) -> dict:
     hand = plan_hand(run, obj, syn)
     plan_arm(run, obj, hand)
     t_plan = time.perf_counter() - t0
-    t0 = time.perf_counter()
-    clo = run_closing(run, obj, syn, hand)
-    t_single = time.perf_counter() - t0 - clo.build_s
+    from orchestrator.grasp.liftable import GraspContacts
+    from orchestrator.sim.body import needs_build
+
+    clo = None
+    own = not needs_build(obj.mesh, GraspContacts(syn.points, syn.normals), R=run.fingertip_radius,
+                          options=run.closing, law=run.law)
+    if own:   # the single-grasp body is committed or cached: the single run's closing as it is
+        t0 = time.perf_counter()
+        clo = run_closing(run, obj, syn, hand)
+        t_single_own = time.perf_counter() - t0 - clo.build_s
     # the ranking
     t0 = time.perf_counter()
     cands, skipped = rkm.prepare_candidates(run, obj, k)
@@ -85,6 +86,11 @@ def bench(name: str, k: int, workers: int, sequential: bool) -> dict:
     jobs = rkm.closing_jobs(run, obj, cands, fmu)
     outcomes = rkm.run_closings(jobs, workers=workers)
     t_close = time.perf_counter() - t0
+    # one closing in this process: the geometric choice on the shared body (same thresholds as on its own)
+    t0 = time.perf_counter()
+    one = rkm.close_job(*jobs[0])
+    t_single_shared = time.perf_counter() - t0
+    t_single = t_single_own if clo is not None else t_single_shared
     rkm.collect(cands, outcomes, run.body_parameters, fmu, False)
     chosen, why = rkm.choose(cands, False)
     t_seq = None
@@ -93,22 +99,27 @@ def bench(name: str, k: int, workers: int, sequential: bool) -> dict:
         rkm.run_closings(jobs, workers=1)
         t_seq = time.perf_counter() - t0
     geo = cands[0]
-    same = geo.result is not None and clo.result.equilibrium and geo.result.equilibrium
+    same = clo is not None and geo.result is not None and clo.result.equilibrium and geo.result.equilibrium
     diff = (float(np.max(np.abs(geo.result.thresholds - clo.result.thresholds) / clo.result.thresholds))
             if same else None)
-    rec_single, rec_shared = build_record(clo.fmu.path), build_record(fmu.path)
+    from orchestrator.sim.body import body_spec
+
+    kw = dict(R=run.fingertip_radius, gap=run.closing.approach_gap, max_depth=run.closing.max_depth, law=run.law)
+    single_facets = [len(c) for c in body_spec(obj.mesh, geo.contacts, **kw)[0].contact_facets]
     row = {
         "object": name, "K": k, "ranked": len(cands), "skipped": len(skipped), "workers": workers,
-        "single_plan_s": t_plan, "single_closing_s": t_single, "single_method": clo.result.method,
+        "single_plan_s": t_plan, "single_closing_s": t_single, "single_on_own_body": clo is not None,
+        "single_closing_own_s": t_single_own if clo is not None else None, "single_closing_shared_s": t_single_shared,
+        "single_method": one[2].method if one[2] is not None else None,
+        "ratio_run": (t_cands + t_close) / (t_plan + t_single),
         "candidates_s": t_cands, "closings_s": t_close, "sequential_closings_s": t_seq,
         "ratio_ranking": (t_cands + t_close) / t_single, "ratio_closings": t_close / t_single,
         "closing_walls_s": [c.wall_s for c in cands],
         "shared_build_s": t_build, "shared_cached": bool(fmu.cached), "shared_codegen_s": fmu.codegen_s,
         "shared_compile_s": fmu.compile_s, "shared_c_lines": c_lines(fmu.path),
-        "shared_facets": [len(c) for c in fmu.candidates], "single_facets": [len(c) for c in clo.fmu.candidates],
-        "single_c_lines": c_lines(clo.fmu.path), "single_fmu": clo.fmu.path.name,
-        "single_build_record": {k2: rec_single.get(k2) for k2 in ("codegen_s", "compile_s", "compile_cpu_s")},
-        "shared_build_record": {k2: rec_shared.get(k2) for k2 in ("codegen_s", "compile_s", "compile_cpu_s")},
+        "shared_facets": [len(c) for c in fmu.candidates], "single_facets": single_facets,
+        "single_c_lines": c_lines(clo.fmu.path) if clo is not None else None,
+        "single_fmu": clo.fmu.path.name if clo is not None else None,
         "geometric_same_thresholds_rel": diff, "geometric_stable": bool(geo.metrics["stable"]),
         "chosen_rank": cands[chosen].rank, "chosen_stable": bool(cands[chosen].metrics["stable"]), "why": why,
         "stable": sum(bool(c.metrics["stable"]) for c in cands),
@@ -131,14 +142,20 @@ def write(rows: list[dict]) -> Path:
           "on one shared body FMU. Ranking = candidates (Algorithm 1, hand and arm of each) + the closings "
           "(worker start-up included); the shared body's one-off build is excluded and reported below. "
           "2-core machine shared with other jobs (load average in the last column): wall times vary between runs.", "",
-          "| object | one closing s | candidates s | K closings s | ranking / one closing | closings / one closing "
-          "| sequential K closings s | stable | chosen rank | geometric choice stable | load |",
-          "|---|---|---|---|---|---|---|---|---|---|---|"]
+          "| object | one closing s (own body / shared body) | single run s (plan + closing) | candidates s | K closings s "
+          "| ranking / one closing | K closings / one closing | ranking / single run | sequential K closings s | stable "
+          "| chosen rank | geometric choice stable | load |",
+          "|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for r in rows:
-        md.append(f"| {r['object']} | {fmt(r['single_closing_s'])} | {fmt(r['candidates_s'])} | {fmt(r['closings_s'])} "
-                  f"| **{fmt(r['ratio_ranking'])}** | {fmt(r['ratio_closings'])} | {fmt(r['sequential_closings_s'])} "
+        md.append(f"| {r['object']} | {fmt(r['single_closing_own_s'])} / {fmt(r['single_closing_shared_s'])} "
+                  f"| {fmt(r['single_plan_s'] + r['single_closing_s'])} | {fmt(r['candidates_s'])} | {fmt(r['closings_s'])} "
+                  f"| **{fmt(r['ratio_ranking'])}** | {fmt(r['ratio_closings'])} | {fmt(r['ratio_run'])} "
+                  f"| {fmt(r['sequential_closings_s'])} "
                   f"| {r['stable']}/{r['ranked']} | {r['chosen_rank']} | {'yes' if r['geometric_stable'] else 'no'} "
                   f"| {r['load_average'][0]:.1f} |")
+    md += ["", "One closing: the single-grasp run's closing on the geometric choice's own body when that body is "
+           "committed or cached, else (-) the same grasp closed in this process on the shared body; the ratios use the "
+           "former when there is one."]
     md += ["", "Goal: the ranking at most 3x one closing. " + "; ".join(
         f"{r['object']}: {fmt(r['ratio_ranking'])}x ({'met' if r['ratio_ranking'] <= 3 else 'missed'})" for r in rows)
         + ".", "",
@@ -149,8 +166,10 @@ def write(rows: list[dict]) -> Path:
     for r in rows:
         build = ("cached (built earlier)" if r["shared_cached"] else
                  f"{r['shared_codegen_s']:.0f} / {r['shared_compile_s']:.0f}")
+        lines = "-" if r["single_c_lines"] is None else f"{r['single_c_lines']:,}"
+        ratio = "-" if r["single_c_lines"] is None else f"{r['shared_c_lines'] / r['single_c_lines']:.2f}"
         md.append(f"| {r['object']} | {' / '.join(map(str, r['single_facets']))} | {' / '.join(map(str, r['shared_facets']))} "
-                  f"| {r['single_c_lines']:,} | {r['shared_c_lines']:,} | {r['shared_c_lines'] / r['single_c_lines']:.2f} "
+                  f"| {lines} | {r['shared_c_lines']:,} | {ratio} "
                   f"| {build} | {fmt(r['geometric_same_thresholds_rel'], 2)} |")
     md += ["", "Per-candidate closing walls (s, in the workers): " + "; ".join(
         f"{r['object']}: " + ", ".join(f"{w:.1f}" for w in r["closing_walls_s"]) for r in rows), ""]
