@@ -40,14 +40,14 @@ from orchestrator.run.scenario import validate  # noqa: E402
 RESULTS = REPO / "bench" / "results"
 
 
-def scenario(name: str, k: int, workers: int):
+def scenario(name: str, k: int, workers: int, fallback: bool = True):
     base = "cylinder" if name == "cylinder0" else name
     path = REPO / "scenarios" / f"{base}.yaml"
     doc = yaml.safe_load(path.read_text())
     syn = doc.setdefault("synthesis", {})
     if name == "cylinder0":
         syn.setdefault("constraints", {})["min_holding"] = 0
-    syn.update(rank_by="closing", candidates=k, rank_workers=workers)
+    syn.update(rank_by="closing", candidates=k, rank_workers=workers, rank_fallback=fallback)
     return resolve(validate(doc, source=str(path)))
 
 
@@ -56,8 +56,8 @@ def c_lines(fmu: Path) -> int:
         return sum(z.read(n).count(b"\n") for n in z.namelist() if n.startswith("sources/") and n.endswith(".c"))
 
 
-def bench(name: str, k: int, workers: int, sequential: bool) -> dict:
-    run = scenario(name, k, workers)
+def bench(name: str, k: int, workers: int, sequential: bool, fallback: bool = True) -> dict:
+    run = scenario(name, k, workers, fallback)
     obj = prepare_object(run)
     # the single-grasp run's stages
     t0 = time.perf_counter()
@@ -107,7 +107,7 @@ def bench(name: str, k: int, workers: int, sequential: bool) -> dict:
     kw = dict(R=run.fingertip_radius, gap=run.closing.approach_gap, max_depth=run.closing.max_depth, law=run.law)
     single_facets = [len(c) for c in body_spec(obj.mesh, geo.contacts, **kw)[0].contact_facets]
     row = {
-        "object": name, "K": k, "ranked": len(cands), "skipped": len(skipped), "workers": workers,
+        "object": name + ("" if fallback else " (rank_fallback false)"), "K": k, "ranked": len(cands), "skipped": len(skipped), "workers": workers,
         "single_plan_s": t_plan, "single_closing_s": t_single, "single_on_own_body": clo is not None,
         "single_closing_own_s": t_single_own if clo is not None else None, "single_closing_shared_s": t_single_shared,
         "single_method": one[2].method if one[2] is not None else None,
@@ -187,11 +187,15 @@ def main(argv=None) -> int:
     ap.add_argument("--candidates", type=int, default=8)
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--sequential", action="store_true", help="also close the K candidates one by one")
+    ap.add_argument("--no-fallback", action="store_true", help="also rank with rank_fallback: false")
     a = ap.parse_args(argv)
     rows = []
     for name in a.objects:
         rows.append(bench(name, a.candidates, a.workers, a.sequential))
         print(json.dumps(rows[-1]), flush=True)
+        if a.no_fallback:
+            rows.append(bench(name, a.candidates, a.workers, a.sequential, fallback=False))
+            print(json.dumps(rows[-1]), flush=True)
     print(write(rows))
     return 0
 

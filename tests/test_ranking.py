@@ -334,3 +334,68 @@ def test_a_grasp_closes_the_same_on_the_shared_body_as_on_its_own(ranked_cylinde
     order = [list(geo.indices).index(i) for i in c.grasp.indices]   # shared finger j = own finger order[j]
     assert r_own.increments == r_shared.increments and r_own.stable == r_shared.stable
     np.testing.assert_allclose(r_shared.thresholds, r_own.thresholds[order], rtol=1e-6, atol=0)
+
+
+@pytest.mark.parametrize("executor", ["local", "dask"])
+def test_map_tasks_runs_on_both_batch_executors(executor):
+    from orchestrator.run.batch import map_tasks
+
+    assert map_tasks(math.hypot, [(3.0, 4.0), (5.0, 12.0), (8.0, 15.0)], jobs=2, executor=executor) == [5.0, 13.0, 17.0]
+    with pytest.raises(ValueError, match="math domain error"):
+        map_tasks(math.sqrt, [(4.0,), (-1.0,)], jobs=2, executor=executor)
+
+
+@pytest.mark.slow
+def test_robustness_closes_at_the_perturbed_parameters_on_the_same_body(ranked_cylinder):
+    """rank_robustness: each candidate also closes at E and mu -+20 % (FMU parameters of the same shared
+    body, no build), and the criterion counts the perturbed cases it survives."""
+    from orchestrator.run import ranking as rkm
+
+    report, _new = ranked_cylinder
+    rk = report.stages["ranking"]
+    run = _run_options()
+    two = [rkm.CandidateRun(c.rank, c.synthesis_rank, c.grasp, c.order, c.hand, c.arm) for c in
+           (rk.candidates[0], rk.best)]
+    jobs = rkm.closing_jobs(run, report.stages["object"], two, rk.fmu, robustness=True)
+    assert len(jobs) == 2 * 5 and {j[2].path for j in jobs} == {rk.fmu.path}
+    outcomes = rkm.run_closings(jobs, workers=2)
+    rkm.collect(two, outcomes, run.body_parameters, rk.fmu, True)
+    E, mu = run.body_parameters["E"], run.body_parameters["mu"]
+    for c in two:
+        assert set(c.perturbed) == {"E+", "E-", "mu+", "mu-"}
+        assert c.metrics["perturbed_cases"] == 4 and 0 <= c.metrics["perturbed_stable"] <= 4
+        for case, r in c.perturbed.items():
+            assert not isinstance(r, str), r
+            name, sign = case[:-1], 1 if case[-1] == "+" else -1
+            assert r.parameters[name] == pytest.approx((E if name == "E" else mu) * (1 + 0.2 * sign), rel=1e-12)
+    # a softer body needs more indentation for the same force: E - closes deeper than E +
+    best = two[1]
+    assert (rkm.evaluate(best.perturbed["E-"], run.body_parameters, rk.fmu)["peak_penetration_m"]
+            > rkm.evaluate(best.perturbed["E+"], run.body_parameters, rk.fmu)["peak_penetration_m"])
+    chosen, _why = rkm.choose(two, True)
+    keys = [rkm.sort_key(c, True) for c in two]
+    assert chosen == min(range(2), key=lambda i: keys[i])
+
+
+@pytest.mark.slow
+def test_without_the_fallback_a_failed_quasistatic_closing_is_a_rejection(ranked_cylinder):
+    """rank_fallback false: a candidate whose quasi-static Newton fails is rejected as not stable at once
+    (the geometric choice here, whose closing falls back to the dynamic path by default)."""
+    import dataclasses
+
+    from orchestrator.run import ranking as rkm
+    from orchestrator.run.resolve import resolve
+
+    report, _new = ranked_cylinder
+    rk = report.stages["ranking"]
+    geo = rk.candidates[0]
+    if geo.result.fallback_reason is None:
+        pytest.skip("the geometric choice closed on the quasi-static path here")
+    run = resolve(validate(cylinder_doc(rank_by="closing", candidates=K, rank_fallback=False), source="cylinder.yaml"))
+    job = rkm.closing_jobs(run, report.stages["object"], [dataclasses.replace(geo)], rk.fmu)[0]
+    assert job[6].fallback is False
+    index, case, result, error, _wall = rkm.close_job(*job)
+    assert result is None and error.startswith("NewtonFailure")
+    c = dataclasses.replace(geo, result=None, error=error)
+    c.metrics = rkm.evaluate(None, run.body_parameters, rk.fmu)
+    assert not c.metrics["stable"] and c.metrics["total_N"] == math.inf

@@ -247,15 +247,19 @@ def perturbed_parameters(parameters: dict) -> dict[str, dict]:
 def closing_jobs(run, obj, cands: list[CandidateRun], fmu, *, robustness: bool = False) -> list[tuple]:
     """One task per closing for :func:`close_job` (the nominal one of every candidate first, then the
     perturbed ones): (candidate index, case, fmu, contacts, parameters, closing options, quasi-static
-    options, method, mesh, paths, keep snapshots)."""
+    options (without the dynamic fallback when ``synthesis.rank_fallback`` is false), method, mesh,
+    paths, keep snapshots)."""
+    import dataclasses
+
     from .pipeline import _hand_paths
 
+    qs = run.quasistatic if run.synthesis.rank_fallback else dataclasses.replace(run.quasistatic, fallback=False)
     for c in cands:
         c.paths, c.path_depth = _hand_paths(run, c.hand) if run.paths == "hand" else (None, None)
     cases = {"nominal": dict(run.body_parameters)}
     if robustness:
         cases.update(perturbed_parameters(run.body_parameters))
-    return [(i, case, fmu, c.contacts, params, run.closing, run.quasistatic, run.method, obj.mesh, c.paths,
+    return [(i, case, fmu, c.contacts, params, run.closing, qs, run.method, obj.mesh, c.paths,
              bool(run.animation and case == "nominal"))
             for case, params in cases.items() for i, c in enumerate(cands)]
 

@@ -65,6 +65,7 @@ class SynthesisOptions:
     rank_workers: int = 2            # rank_by closing: worker processes (1: in the run's process)
     rank_executor: str = "local"     # rank_by closing: local or dask (orchestrator.run.batch.map_tasks)
     rank_robustness: bool = False    # rank_by closing: also close at E and mu -+20 %
+    rank_fallback: bool = True       # rank_by closing: the dynamic fallback of a failed quasi-static closing
 
 
 @dataclass(frozen=True)
@@ -196,7 +197,7 @@ def resolve(scn: Scenario) -> RunOptions:
     syn = SynthesisOptions(s.q1_max, s.criterion, s.weights.model_dump(), _radians(c.max_normal_tilt),
                            _mm(c.above_table), _radians(c.max_normal_deviation), _mm(c.max_side), c.min_holding,
                            c.hand_reach, scn.material.mu, s.rank_by, s.candidates, s.rank_workers, s.rank_executor,
-                           s.rank_robustness)
+                           s.rank_robustness, s.rank_fallback)
     q_start = None if scn.arm.q_start_deg is None else tuple(math.radians(v) for v in scn.arm.q_start_deg)
     return RunOptions(scenario=scn, name=scn.name, source=scn.source, object=obj, synthesis=syn,
                       fingertip_radius=scn.fingertip.radius * MM, finger_model=scn.hand.finger_model, q_start=q_start,

@@ -367,7 +367,7 @@ class Synthesis(_Strict):
         "geometry", description="geometry (default): the grasp is Algorithm 1's best triangle (the paper); closing: "
         "the `candidates` best triangles that pass the constraints and that the hand and the arm reach are each "
         "closed and lift-checked on one shared body FMU, and the grasp is the first by: stable in the lift check, "
-        "(with rank_robustness) stable in every perturbed case, smallest total threshold force, largest holding "
+        "(with rank_robustness) stable in the most perturbed cases, smallest total threshold force, largest holding "
         "margin, smallest peak penetration, Algorithm-1 rank (README, 'Ranking grasps by their closing'; "
         "candidates.csv and candidates.md in the result)")
     candidates: int = Field(8, ge=1, le=64, description="rank_by closing: how many Algorithm-1 candidates are closed",
@@ -377,9 +377,13 @@ class Synthesis(_Strict):
                               json_schema_extra={"unit": "1"})
     rank_executor: Literal["local", "dask"] = Field("local", description="rank_by closing: the batch executor of the "
                                                     "closings (local processes, or a local dask.distributed cluster)")
+    rank_fallback: bool = Field(True, description="rank_by closing: a candidate whose quasi-static closing finds no "
+                                "static equilibrium by Newton falls back to the dynamic closing as a single run does "
+                                "(true), or is rejected as not stable without it (false: faster, the dynamic closing of "
+                                "such a grasp takes minutes; only with simulation.method quasistatic)")
     rank_robustness: bool = Field(False, description="rank_by closing: also close every candidate with E and mu "
                                   "perturbed by -+20 % (four more closings each, no new FMU build) and prefer the "
-                                  "candidates stable in all of them")
+                                  "candidates stable in the most of them")
 
 
 class Simulation(_Strict):
