@@ -193,7 +193,13 @@ next to it), `synthesis.png`, `pregrasp.png`, `trajectory.csv` (arm and hand joi
 approach), `closing_trace.csv` / `.parquet` (per finger fn/ft/delta, COM, net force, phase
 close/lift: with `simulation.method: quasistatic` one row per static equilibrium, numbered by
 `increment`, no time; with `dynamic` one row per communication step, `time` in pseudo-time),
-`closing.png` (finger forces, Figure 13; COM and slip during the lift check).
+`closing.png` (finger forces, Figure 13; COM and slip during the lift check). With
+`synthesis.rank_by: closing` the run closes the `synthesis.candidates` best reachable triangles on one
+shared body FMU and keeps the best by its closing (stable, then the smallest total force; README,
+"Ranking grasps by their closing"): the files above are the chosen candidate's, and `candidates.csv`,
+`candidates.md` (per candidate: contacts, Q1, Q2, epsilon, thresholds, stable, margin, peak
+penetration, the verdict), `candidates.png` and the `ranking` section of `summary.json` (the chosen
+candidate and why) describe them all.
 
 ## Closing paths and time
 
