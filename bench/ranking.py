@@ -133,7 +133,7 @@ def fmt(v, p=3):
     return "-" if v is None else f"{v:.{p}g}"
 
 
-def write(rows: list[dict]) -> Path:
+def write(rows: list[dict], append: bool = True) -> Path:
     RESULTS.mkdir(parents=True, exist_ok=True)
     md = ["# Ranking grasps by their closing (issue 16)", "",
           "`python bench/ranking.py " + " ".join(r["object"] for r in rows) + "`: per object in one process, the "
@@ -171,13 +171,17 @@ def write(rows: list[dict]) -> Path:
         md.append(f"| {r['object']} | {' / '.join(map(str, r['single_facets']))} | {' / '.join(map(str, r['shared_facets']))} "
                   f"| {lines} | {r['shared_c_lines']:,} | {ratio} "
                   f"| {build} | {fmt(r['geometric_same_thresholds_rel'], 2)} |")
+    md += ["", "Against the median closing of the candidates (a quasi-static closing of a typical grasp): " + "; ".join(
+        f"{r['object']}: median {np.median(r['closing_walls_s']):.2f} s, ranking {(r['candidates_s'] + r['closings_s']) / np.median(r['closing_walls_s']):.1f}x, "
+        f"K closings {r['closings_s'] / np.median(r['closing_walls_s']):.1f}x" for r in rows) + "."]
     md += ["", "Per-candidate closing walls (s, in the workers): " + "; ".join(
         f"{r['object']}: " + ", ".join(f"{w:.1f}" for w in r["closing_walls_s"]) for r in rows), ""]
     path = RESULTS / "ranking.md"
     path.write_text("\n".join(md) + "\n")
-    with (RESULTS / "ranking.jsonl").open("a") as fh:
-        for r in rows:
-            fh.write(json.dumps(r) + "\n")
+    if append:
+        with (RESULTS / "ranking.jsonl").open("a") as fh:
+            for r in rows:
+                fh.write(json.dumps(r) + "\n")
     return path
 
 
@@ -188,7 +192,16 @@ def main(argv=None) -> int:
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--sequential", action="store_true", help="also close the K candidates one by one")
     ap.add_argument("--no-fallback", action="store_true", help="also rank with rank_fallback: false")
+    ap.add_argument("--rows", action="store_true", help="only render ranking.md from the last row of each object "
+                    "in ranking.jsonl")
     a = ap.parse_args(argv)
+    if a.rows:
+        last = {}
+        for line in (RESULTS / "ranking.jsonl").read_text().splitlines():
+            r = json.loads(line)
+            last[r["object"]] = r
+        print(write(list(last.values()), append=False))
+        return 0
     rows = []
     for name in a.objects:
         rows.append(bench(name, a.candidates, a.workers, a.sequential))

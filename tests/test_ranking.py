@@ -280,9 +280,9 @@ def test_one_body_fmu_per_mesh(ranked_cylinder):
     rk = report.stages["ranking"]
     assert len(new) <= 1, new   # the shared body, or nothing when an earlier run left it in the cache
     assert rk.fmu.grasps == K and report.summary["ranking"]["shared_fmu"]["grasps"] == K
-    run = _run_options()
-    jobs = __import__("orchestrator.run.ranking", fromlist=["x"]).closing_jobs(run, report.stages["object"],
-                                                                                rk.candidates, rk.fmu)
+    from orchestrator.run.ranking import closing_jobs
+
+    jobs = closing_jobs(_run_options(), report.stages["object"], rk.candidates, rk.fmu)
     assert {job[2].path for job in jobs} == {rk.fmu.path}
 
 

@@ -48,6 +48,11 @@ def run(args) -> int:
         print(f"arm: joints {[round(v, 2) for v in s['arm']['joints_deg']]} deg, approach {s['arm']['duration_s']:.2f} s")
     for w in s.get("warnings", []):
         print(f"warning: {w}")
+    rk = s.get("ranking")
+    if rk and rk.get("table"):
+        stable = sum(1 for r in rk["table"] if r["stable"])
+        print(f"ranking: {rk['candidates_ranked']} candidates closed ({stable} stable) on one body FMU; chosen rank "
+              f"{rk['chosen_rank']}: {rk['why']} (candidates.md)")
     if "closing" in s:
         c = s["closing"]
         if c["equilibrium"]:
