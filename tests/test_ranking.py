@@ -258,20 +258,24 @@ def test_ranking_equals_a_brute_force_loop(ranked_cylinder, brute_force):
 
 @pytest.mark.slow
 def test_ranking_is_deterministic(ranked_cylinder):
-    """The closings again, on 2 workers in another order of the tasks: the same thresholds and choice."""
+    """The closings of the quasi-static candidates again (the one of minutes, the geometric choice's dynamic
+    fallback, is compared bit for bit by the brute force), on 2 workers in the reverse order of the tasks:
+    the same thresholds, and the same choice among them."""
     from orchestrator.run import ranking as rkm
 
     report, _new = ranked_cylinder
     rk = report.stages["ranking"]
     run = _run_options()
-    jobs = rkm.closing_jobs(run, report.stages["object"], rk.candidates, rk.fmu)
+    quick = [c for c in rk.candidates if c.result.fallback_reason is None]
+    assert rk.best in quick and len(quick) >= 2
+    jobs = rkm.closing_jobs(run, report.stages["object"], quick, rk.fmu)
     again = rkm.run_closings(jobs[::-1], workers=2)
     for index, _case, result, error, _wall in again:
         assert error is None
-        np.testing.assert_array_equal(result.thresholds, rk.candidates[index].result.thresholds)
-    copies = [rkm.CandidateRun(c.rank, c.synthesis_rank, c.grasp, c.order, c.hand, c.arm, c.paths) for c in rk.candidates]
+        np.testing.assert_array_equal(result.thresholds, quick[index].result.thresholds)
+    copies = [rkm.CandidateRun(c.rank, c.synthesis_rank, c.grasp, c.order, c.hand, c.arm, c.paths) for c in quick]
     rkm.collect(copies, again, run.body_parameters, rk.fmu, False)
-    assert rkm.choose(copies, False)[0] == rk.chosen
+    assert quick[rkm.choose(copies, False)[0]] is rk.best
 
 
 @pytest.mark.slow
@@ -354,8 +358,9 @@ def test_robustness_closes_at_the_perturbed_parameters_on_the_same_body(ranked_c
     report, _new = ranked_cylinder
     rk = report.stages["ranking"]
     run = _run_options()
-    two = [rkm.CandidateRun(c.rank, c.synthesis_rank, c.grasp, c.order, c.hand, c.arm) for c in
-           (rk.candidates[0], rk.best)]
+    # two stable candidates (quasi-static closings of seconds; the geometric choice's fall back to minutes)
+    other = next(c for c in rk.candidates if c.metrics["stable"] and c is not rk.best)
+    two = [rkm.CandidateRun(c.rank, c.synthesis_rank, c.grasp, c.order, c.hand, c.arm) for c in (other, rk.best)]
     jobs = rkm.closing_jobs(run, report.stages["object"], two, rk.fmu, robustness=True)
     assert len(jobs) == 2 * 5 and {j[2].path for j in jobs} == {rk.fmu.path}
     outcomes = rkm.run_closings(jobs, workers=2)

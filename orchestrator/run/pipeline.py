@@ -11,6 +11,10 @@ Each stage is a function a Python user can call on its own::
     exe = run_execution_stage(run, clo)       # with an `execution` section: force control, carry, robustness
     report = run_scenario(run, "results")     # all of it, written to results/<name>/
 
+With ``synthesis.rank_by: closing`` run_scenario replaces synthesis -> hand -> arm -> closing by the
+ranking of :mod:`orchestrator.run.ranking` (K candidates, each through these same stages, closed on one
+shared body FMU); the chosen candidate's stages are the run's.
+
 Frames: the mesh is in the object frame WobjO (centre of mass at the origin, z up); the object pose
 is WobjO in the user frame WobjU; the arm base pose is WobjU in the arm base. The closing FMU rests
 the mesh on the table in its own frame, so rotations of the object are about z only (the schema
