@@ -86,10 +86,13 @@ class ObjectModel:
     table_z_obj: float
     table_z_base: float
     mass: float
+    resting: object = None    # geometry.resting.RestingPose (object.settle), None: the mesh as given
 
 
 def prepare_object(run: RunOptions | Scenario) -> ObjectModel:
-    """Mesh the object (primitive or file) at the scenario's resolution and place it on the table."""
+    """Mesh the object (primitive or file) at the scenario's resolution, turn it onto its resting pose
+    (``object.settle``: a body that would tip, e.g. a rounded one on a single lowest node, settles as a
+    real one does before the robot sees it) and place it on the table."""
     from ..geometry.meshing import MeshError, mesh_file, mesh_primitive
     from ..kinematics import frames
 
@@ -104,6 +107,9 @@ def prepare_object(run: RunOptions | Scenario) -> ObjectModel:
             label = o.mesh_file.name
     except MeshError as exc:
         raise run.error(str(exc), "object.mesh" if o.mesh_file else "object") from None
+    resting = None
+    if o.settle:
+        mesh, resting = _settle(mesh, o.density, run.body_parameters)
     base_T_user = frames.pose_from_user(o.base_pose_xyz_mm, o.base_pose_zyz_deg, source=run.source, field="arm.base_pose")
     if abs(base_T_user.rotation[2, 2] - 1.0) > 1e-9:
         raise run.error("the user frame's z must stay vertical (B = 0): the table is parallel to the arm base's XY "
@@ -119,7 +125,23 @@ def prepare_object(run: RunOptions | Scenario) -> ObjectModel:
     return ObjectModel(mesh=mesh, label=label, points=np.asarray(mesh.surface_points()),
                        normals=np.asarray(mesh.surface_normals()), com=np.asarray(mesh.center_of_mass()),
                        base_T_user=base_T_user, user_T_obj=user_T_obj, base_T_obj=base_T_obj, table_z_obj=low_obj,
-                       table_z_base=float(base_T_obj.translation[2] + low_obj), mass=float(mesh.volume() * o.density))
+                       table_z_base=float(base_T_obj.translation[2] + low_obj), mass=float(mesh.volume() * o.density),
+                       resting=resting)
+
+
+def _settle(mesh, density: float, body: dict):
+    """The mesh turned onto its resting pose on the table (:func:`orchestrator.geometry.resting.resting_pose`):
+    support points within the Hertz indentation of its weight, centre of mass within the patch radius
+    (the body's largest radius as the sphere's, E and nu of the body law). Returns (mesh, RestingPose)."""
+    from ..geometry.resting import contact_patch, resting_pose
+    from ..model.interface import default
+
+    nodes = np.asarray(mesh.nodes)
+    com = np.asarray(mesh.center_of_mass())
+    radius = float(np.linalg.norm(nodes - com, axis=1).max())
+    a, sink = contact_patch(mesh.volume() * density * float(body.get("g", default("g"))), radius, float(body["E"]), float(body["nu"]))
+    rest = resting_pose(nodes, com, patch_radius=a, sink=sink)
+    return (mesh.rotated(rest.rotation) if rest.moved else mesh), rest
 
 
 # --------------------------------------------------------------------------------------- synthesis

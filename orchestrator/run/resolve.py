@@ -30,7 +30,8 @@ MM = 1e-3
 class ObjectOptions:
     """What to mesh and where it is: a primitive (``shape``, ``dims`` in m; cylinder ``axis``) or a
     surface file (``mesh_file``, ``mesh_scale`` m per file unit, ``union`` of its bodies); target ``nodes``; poses in the
-    user's units as the robot controller takes them (mm, ZYZ deg); density kg/m^3."""
+    user's units as the robot controller takes them (mm, ZYZ deg); density kg/m^3; ``settle``: turn the mesh onto its
+    resting pose on the table (:mod:`orchestrator.geometry.resting`)."""
 
     shape: str | None
     dims: dict
@@ -44,6 +45,7 @@ class ObjectOptions:
     density: float
     table_z_mm: float | None
     union: bool = False
+    settle: bool = True
 
 
 @dataclass(frozen=True)
@@ -187,7 +189,8 @@ def resolve(scn: Scenario) -> RunOptions:
         dims["axis"] = o.axis
     obj = ObjectOptions(o.shape, dims, None if o.mesh is None else scn.resolve(o.mesh), o.mesh_scale, o.nodes,
                         tuple(o.pose.xyz_mm), tuple(o.pose.zyz_deg), tuple(scn.arm.base_pose.xyz_mm),
-                        tuple(scn.arm.base_pose.zyz_deg), o.density, scn.table.z, union=o.union)
+                        tuple(scn.arm.base_pose.zyz_deg), o.density, scn.table.z, union=o.union,
+                        settle=o.settle)
     syn = SynthesisOptions(s.q1_max, s.criterion, s.weights.model_dump(), _radians(c.max_normal_tilt),
                            _mm(c.above_table), _radians(c.max_normal_deviation), _mm(c.max_side), c.min_holding,
                            c.hand_reach, scn.material.mu)

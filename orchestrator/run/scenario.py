@@ -180,6 +180,10 @@ class ObjectSpec(_Strict):
                        "the user frame WobjU; rotations about z only (the mesh frame's z stays up on the table)")
     density: Kgm3 = Q("kg/m3", FOAM_DENSITY, "density (the paper gives none; 50 kg/m^3 is a typical polyurethane foam)",
                       gt=0, le=20000)
+    settle: bool = Field(True, description="turn the object onto the pose it comes to rest in on the table before the "
+                         "synthesis (quasi-static toppling about its lowest mesh nodes; a body whose centre of mass lies "
+                         "over its support, within the Hertz contact patch of its weight, stays as placed: the paper's "
+                         "objects do). false: the mesh as given, on its lowest node")
 
     @model_validator(mode="after")
     def _one_geometry(self):

@@ -78,6 +78,15 @@ def threshold_report(clo, grasp) -> list[dict]:
     return out_rows
 
 
+def _resting(rest) -> dict | None:
+    """How the mesh was turned onto its resting pose (object.settle; None: the mesh as given)."""
+    if rest is None:
+        return None
+    return {"turned": bool(rest.moved), "angle_deg": math.degrees(rest.angle), "pivots": int(rest.pivots),
+            "com_offset_mm": rest.offset * 1e3, "support_nodes": list(rest.support),
+            "rotation": np.asarray(rest.rotation).tolist()}
+
+
 def build_summary(run: RunOptions, obj, syn, grasp, plan, clo, timings, status, stop) -> dict:
     scn = run.scenario
     g, syn = syn, syn.synthesis
@@ -93,7 +102,8 @@ def build_summary(run: RunOptions, obj, syn, grasp, plan, clo, timings, status, 
                    "surface_points": int(len(obj.points)), "mesh_sha256": obj.mesh.content_hash(),
                    "mass_kg": obj.mass, "com_mm": (obj.com * 1e3).tolist(),
                    "pose_user": {"xyz_mm": list(scn.object.pose.xyz_mm), "zyz_deg": list(scn.object.pose.zyz_deg)},
-                   "table_z_user_mm": float((obj.user_T_obj.translation[2] + obj.table_z_obj) * 1e3)},
+                   "table_z_user_mm": float((obj.user_T_obj.translation[2] + obj.table_z_obj) * 1e3),
+                   "resting": _resting(obj.resting)},
         "synthesis": {"indices": idx, "points_mm": (g.points * 1e3).tolist(),
                       "normals": g.normals.tolist(), "candidate_points": g.n_candidates, "Q1": syn.q1, "Q2_mm": syn.q2 * 1e3,
                       "epsilon": None if syn.quality is None else _finite(syn.quality.epsilon),
