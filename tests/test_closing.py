@@ -185,3 +185,60 @@ def test_concave_user_mesh_touches_after_the_clearance():
         start = tr.iloc[0][[f"c{f}x", f"c{f}y", f"c{f}z"]].to_numpy(float)
         at = tr[tr.time >= r.touch_times[f]].iloc[0][[f"c{f}x", f"c{f}y", f"c{f}z"]].to_numpy(float)
         assert np.linalg.norm(at - start) == pytest.approx(options.approach_gap, abs=0.5e-3)
+
+
+def test_momenta_give_the_time_averaged_net_force_and_torque(cube):
+    """The equilibrium's net force and torque are the changes of the body's momentum and angular
+    momentum (about the COM) over the window divided by its duration (sim.closing._Momenta): they
+    equal the time averages of the FMU's own fNet and tNet outputs, integrated here on 0.1 ms
+    samples while the cube settles on the table and a fingertip is pushed into it off its centre."""
+    from orchestrator.sim.body import GraspBody
+    from orchestrator.sim.closing import TRACE_OUTPUTS, _Momenta, closing_parameters, finger_track
+
+    _mesh, contacts, fmu = cube
+    params = closing_parameters({"rho": 50.0, "mu": 0.5}, OPTIONS)
+    track = finger_track(contacts, fmu, 0.01, OPTIONS.approach_gap, None)
+    dt, n = 1e-4, 300
+    with GraspBody(fmu, params, track.starts, list(TRACE_OUTPUTS)) as body:
+        mom = _Momenta(body, fmu, params)
+        p0 = mom.read()
+        for i in range(n):
+            s = np.array([min(3e-3, 3e-3 * (i + 1) / n), 0.0, 0.0])
+            body.step(dt, track.centres(s))
+        p1 = mom.read()
+        tr = body.trace()
+    f = tr[["fNetx", "fNety", "fNetz"]].to_numpy()
+    t = tr[["tNetx", "tNety", "tNetz"]].to_numpy()
+    f_avg = np.trapezoid(f, dx=dt, axis=0) / (n * dt)
+    t_avg = np.trapezoid(t, dx=dt, axis=0) / (n * dt)
+    rate = (p1 - p0) / (n * dt)
+    assert np.abs(f).max() > 0.01 and np.abs(t).max() > 1e-4   # forces and torques that vary
+    assert np.linalg.norm(rate[:3] - f_avg) < 0.02 * np.linalg.norm(f_avg)
+    assert np.linalg.norm(rate[3:] - t_avg) < 0.02 * np.linalg.norm(t_avg)
+
+
+def test_equilibrium_is_judged_on_averages_not_on_aliased_samples():
+    """A vibration at 912 Hz of pseudo-time (the peanut's fastest lightly damped mode: its lightest
+    surface nodes on their tetrahedra) sampled every 1 ms shows a net force of 6 % of the weight in
+    the samples, aliased to 88 Hz; its time average is nil and the momentum does not change: at
+    equilibrium. A steady net force of the same size changes the momentum: not at equilibrium."""
+    import pandas as pd
+
+    from orchestrator.sim.closing import _equilibrium
+
+    o, weight, radius = ClosingOptions(), 0.0757, 0.06
+    t = np.arange(51) * 1e-3
+    tr = pd.DataFrame({"time": t})
+    vib = 0.06 * weight * np.sin(2 * np.pi * 912.0 * t + 0.3)
+    for ax, v in zip("xyz", (vib, 0.5 * vib, 0 * t)):
+        tr[f"fNet{ax}"] = v
+        tr[f"tNet{ax}"] = 0.0
+    tr["kineticEnergy"] = 1e-12
+    for f in range(3):
+        tr[f"fn{f}"], tr[f"slipping{f}"] = 0.3, 0.0
+    rest = np.zeros(6)
+    ok, res = _equilibrium(tr, weight, radius, o, rest, rest)
+    assert ok and res["net_force_rel"] == 0 and res["net_force_sampled_max_rel"] > 0.05
+    pushed = rest + np.array([0.06 * weight * 0.05, 0, 0, 0, 0, 0])
+    ok, res = _equilibrium(tr, weight, radius, o, rest, pushed)
+    assert not ok and res["net_force_rel"] == pytest.approx(0.06, rel=1e-9)

@@ -217,6 +217,22 @@ class CoSimulation:
         vrs = [self.model.variable(n).value_reference for n in names]
         return np.asarray(self._fmu.getFloat64(vrs, len(vrs)), dtype=float)
 
+    def reader(self, names: list[str]):
+        """A function returning the present values (array, a fresh copy each call) of ``names`` with
+        the value references and buffers made once: for variables read at every step."""
+        import ctypes
+
+        vr = (ctypes.c_uint32 * len(names))(*[self.model.variable(n).value_reference for n in names])
+        buf = (ctypes.c_double * len(names))()
+
+        def read() -> np.ndarray:
+            status = self._fmu.fmi3GetFloat64(self._fmu.component, vr, len(names), buf, len(names))
+            if status not in (0, 1):   # fmi3OK, fmi3Warning
+                raise FMUError(f"{self.model.path.name}: fmi3GetFloat64 failed (status {status}) at t = {self.time:.6g} s")
+            return np.frombuffer(buf, dtype=float).copy()
+
+        return read
+
     def outputs(self) -> dict[str, float]:
         return dict(zip(self.output_names, self._fmu.getFloat64(self._out_vrs, len(self._out_vrs))))
 

@@ -14,7 +14,7 @@ from __future__ import annotations
 
 import hashlib
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -119,6 +119,9 @@ class BodyFMU:
     candidates: tuple
     codegen_s: float
     compile_s: float
+    # the mesh in the FMU's table frame: rest node positions (N, 3) m and lumped node volumes (N,) m^3
+    rest_nodes: np.ndarray | None = field(default=None, compare=False, repr=False)
+    node_volumes: np.ndarray | None = field(default=None, compare=False, repr=False)
 
 
 def body_spec(mesh, contacts: GraspContacts, *, R: float, gap: float, max_depth: float, law: Law = NeoHookean(),
@@ -164,7 +167,7 @@ def body_fmu(mesh, contacts: GraspContacts, *, R: float = 0.01, options: Closing
 
     def result(path, key, cached, codegen_s=0.0, compile_s=0.0):
         return BodyFMU(Path(path), key, cached, spec.model_name, shift, float(vol.sum()), radius, spec.contact_facets,
-                       codegen_s, compile_s)
+                       codegen_s, compile_s, np.array(spec.nodes, float), np.array(vol, float))
 
     if out is None:
         for committed in sorted(FMU_DIR.glob("*.fmu")):

@@ -17,11 +17,14 @@ contact normals, or the hand kinematics' paths) and steps the FMU:
    Deciding only on settled states makes the thresholds independent of the transient (inertia
    scaling, damping, step size: tests check).
 
-Static equilibrium (README): over a window of ``window`` seconds, the net external force on the
-object (fingers + table + gravity) is below ``force_tol`` x weight, the net torque below
-``force_tol`` x weight x object radius, the kinetic energy below ``energy_tol`` x weight x object
-radius, every contact sticks (inside its friction cone), and every normal force stays within
-``band_tol`` (relative) over the window.
+Static equilibrium (README): over a window of ``window`` seconds, the time average of the net
+external force on the object (fingers + table + gravity) is below ``force_tol`` x weight, that of
+the net torque below ``force_tol`` x weight x object radius, the kinetic energy below
+``energy_tol`` x weight x object radius, every contact sticks (inside its friction cone), and every
+normal force stays within ``band_tol`` (relative) over the window. The averages are the changes of
+the body's momentum and angular momentum over the window (:class:`_Momenta`), not means of the
+sampled outputs: a fast, lightly damped vibration of a few light nodes carries a large zero-mean
+force at negligible energy, and sampling it every step aliases it into a slow wobble of the samples.
 
 Then the **lift check**: the table is lowered away; the object must follow the fingers with a slip
 below ``slip_tol``, else the grasp is unstable and the report names the finger that slipped most.
@@ -203,6 +206,35 @@ def node_displacements(body: "GraspBody", n_nodes: int) -> np.ndarray:
     return np.asarray(body.sim.get(names), float).reshape(n_nodes, 3)
 
 
+class _Momenta:
+    """Linear and angular momentum (about the centre of mass) of the running body, from its node
+    states and the FMU's (scaled) node masses ``massScale * rho * V_i``. Their change over a window,
+    divided by its duration, is the exact time average of the net external force and of the net
+    torque about the centre of mass over it (Newton's and Euler's laws: the body law's internal
+    forces have no resultant and no moment): a measure of the equilibrium that a fast vibration
+    sampled at the communication step cannot alias. None when the FMU does not describe its mesh."""
+
+    def __init__(self, body: "GraspBody", fmu: BodyFMU, params: dict):
+        if fmu.rest_nodes is None or fmu.node_volumes is None:
+            raise ValueError("the body FMU does not describe its mesh")
+        X = np.asarray(fmu.rest_nodes, float)
+        n = len(X)
+        names = [f"{s}{ax}{i}" for s in "uv" for i in range(n) for ax in "xyz"]
+        scale = float(params.get("massScale", default("massScale"))) * float(params.get("rho", default("rho")))
+        self.m = scale * np.asarray(fmu.node_volumes, float)
+        self.X, self.n = X, n
+        self._read = body.sim.reader(names)
+
+    def read(self) -> np.ndarray:
+        """(6,): the momentum (kg m/s) and the angular momentum about the centre of mass (kg m^2/s)."""
+        s = self._read()
+        x = self.X + s[:3 * self.n].reshape(-1, 3)
+        v = s[3 * self.n:].reshape(-1, 3)
+        mv = self.m[:, None] * v
+        com = (self.m[:, None] * x).sum(0) / self.m.sum()
+        return np.concatenate([mv.sum(0), np.cross(x - com, mv).sum(0)])
+
+
 class _Closing:
     """The iterative closing's state: the advance ``s`` of each finger along its path, where each
     touched, the phase (approach, hold, advance) and the target of the current increment."""
@@ -272,10 +304,10 @@ def close_grasp(fmu: BodyFMU, contacts: GraspContacts, parameters: dict, options
     params = closing_parameters(parameters, o)
     window_n = max(2, int(round(o.window / o.step)))
     with GraspBody(fmu, params, track.starts, list(TRACE_OUTPUTS)) as body:
-        st, vals, eq_time = _iterative_closing(body, track, weight, mu, R, fmu.radius, o, snapshots)
+        st, vals, eq_time, residuals = _iterative_closing(body, track, weight, mu, R, fmu.radius, o, snapshots,
+                                                          momenta=_momenta(body, fmu, params))
         trace_close = body.trace()
         thresholds, tangential = body.fingers(vals, "fn"), body.fingers(vals, "ft")
-        residuals = _equilibrium(trace_close.iloc[-window_n:], weight, fmu.radius, o)[1]
         common = dict(method="dynamic", increments=st.increments, touch_distances=list(st.s_touch),
                       finger_advance=st.s.copy(), path=track.kind, threshold_counts=track.counts(st.s),
                       touch_counts=None if None in st.s_touch else track.counts(np.array(st.s_touch, float)),
@@ -305,15 +337,27 @@ def _stats(body: GraspBody, t0: float, cpu0: float, o: ClosingOptions) -> dict:
             "wall_total_s": time.perf_counter() - t0, "cpu_total_s": time.process_time() - cpu0}
 
 
+def _momenta(body: GraspBody, fmu: BodyFMU, params: dict) -> "_Momenta | None":
+    try:
+        return _Momenta(body, fmu, params)
+    except (ValueError, KeyError):
+        return None
+
+
 def _iterative_closing(body: GraspBody, track: FingerPaths, weight: float, mu: float, R: float, radius: float,
-                       o: ClosingOptions, snapshots: int = 0) -> tuple[_Closing, dict, float | None]:
+                       o: ClosingOptions, snapshots: int = 0, momenta: "_Momenta | None" = None
+                       ) -> tuple[_Closing, dict, float | None, dict]:
     """The paper's iterative closing: hold the commands until static equilibrium; stop at the first
     that holds ``safety`` x the weight (or at ``max_depth``), else close by one more increment.
-    Returns the state, the last outputs and the equilibrium time (None: none within ``end_time``)."""
+    Returns the state, the last outputs, the equilibrium time (None: none within ``end_time``) and
+    the residuals of the last window judged (:func:`_equilibrium`). ``momenta``: the body's momenta,
+    read every step, whose change over the window gives the time-averaged net force and torque."""
     st = _Closing()
     window_n = max(2, int(round(o.window / o.step)))
     goal = o.safety * weight
     vals = body.outputs()
+    history: list[np.ndarray] = []   # momenta at the last window_n steps
+    res: dict = {}
     while body.time < o.end_time:
         fn = body.fingers(vals, "fn")
         if st.phase == "approach":
@@ -321,8 +365,13 @@ def _iterative_closing(body: GraspBody, track: FingerPaths, weight: float, mu: f
         elif st.phase == "advance":
             st.advance(fn, body.time, o)
         vals = body.step(o.step, track.centres(st.s))
+        if momenta is not None:
+            history.append(momenta.read())
+            del history[:-window_n]
         if st.phase == "hold" and body.time - st.hold_since >= o.window:
-            ok, _res = _equilibrium(body.trace(last=window_n), weight, radius, o)
+            ok, res = _equilibrium(body.trace(last=window_n), weight, radius, o,
+                                   history[0] if len(history) == window_n else None,
+                                   history[-1] if len(history) == window_n else None)
             if not ok:
                 continue
             st.increments += 1
@@ -336,9 +385,13 @@ def _iterative_closing(body: GraspBody, track: FingerPaths, weight: float, mu: f
                                         points=body.finger_vectors(vals, "c") - R * normals,
                                         com=body.vector(vals, "com"), at_most=True)
             if capacity >= goal or st.at_max_depth(o):
-                return st, vals, body.time
+                return st, vals, body.time, res
             st.next_increment(capacity, goal, float(np.mean(body.fingers(vals, "delta"))), o, track)
-    return st, vals, None
+    if not res:   # never judged: the last window as it is
+        res = _equilibrium(body.trace(last=window_n), weight, radius, o,
+                           history[0] if len(history) == window_n else None,
+                           history[-1] if len(history) == window_n else None)[1]
+    return st, vals, None, res
 
 
 @dataclass
@@ -391,12 +444,28 @@ def _lift_check(body: GraspBody, vals: dict, window_n: int, o: ClosingOptions) -
     return _Lift(slip, drop, creep, abs(vals[out("fTable", None, "z")]) < 1e-9, trace)
 
 
-def _equilibrium(tr: pd.DataFrame, weight: float, radius: float, o: ClosingOptions) -> tuple[bool, dict]:
-    """Static-equilibrium test over the window ``tr`` (see the module docstring)."""
+def _equilibrium(tr: pd.DataFrame, weight: float, radius: float, o: ClosingOptions,
+                 start: np.ndarray | None = None, end: np.ndarray | None = None) -> tuple[bool, dict]:
+    """Static-equilibrium test over the window ``tr`` (see the module docstring).
+
+    The net force and torque are judged on their time averages over the window, the change of the
+    body's momenta ``start`` -> ``end`` (:class:`_Momenta`, at the window's first and last rows)
+    over its duration: exact, and blind to a vibration's zero-mean force, which sampled every step
+    aliases into a slow wobble of the samples (issue 14: a light body's fast local modes). Without
+    momenta (an FMU that does not describe its mesh) the samples' means stand in for them
+    (``averages_from_momenta`` 0). The samples' largest values are reported too (``*_sampled_max_rel``)."""
     needed = per_axis("fNet", "tNet") + [out("kineticEnergy")] + per_finger("fn") + per_finger("slipping")
     col = dict(zip(needed, tr[needed].to_numpy().T))
-    fnet = np.sqrt(sum(col[out("fNet", None, ax)] ** 2 for ax in "xyz")).max()
-    tnet = np.sqrt(sum(col[out("tNet", None, ax)] ** 2 for ax in "xyz")).max()
+    f_samples = np.array([col[out("fNet", None, ax)] for ax in "xyz"])
+    t_samples = np.array([col[out("tNet", None, ax)] for ax in "xyz"])
+    duration = float(tr["time"].iloc[-1] - tr["time"].iloc[0]) if "time" in tr and len(tr) > 1 else 0.0
+    if start is not None and end is not None and duration > 0:
+        rate = (np.asarray(end) - np.asarray(start)) / duration
+        fnet, tnet, exact = float(np.linalg.norm(rate[:3])), float(np.linalg.norm(rate[3:])), 1.0
+    else:
+        fnet = float(np.linalg.norm(f_samples.mean(axis=1)))
+        tnet = float(np.linalg.norm(t_samples.mean(axis=1)))
+        exact = 0.0
     ke = col[out("kineticEnergy")].max()
     bands = []
     for f in range(3):
@@ -404,7 +473,10 @@ def _equilibrium(tr: pd.DataFrame, weight: float, radius: float, o: ClosingOptio
         bands.append(float((fn.max() - fn.min()) / max(np.abs(fn).max(), 1e-9)))
     slipping = float(max(col[out("slipping", f)].max() for f in range(3)))
     res = {"net_force_rel": float(fnet / weight), "net_torque_rel": float(tnet / (weight * radius)),
-           "kinetic_energy_rel": float(ke / (weight * radius)), "force_band_rel": max(bands), "slipping": slipping}
+           "kinetic_energy_rel": float(ke / (weight * radius)), "force_band_rel": max(bands), "slipping": slipping,
+           "net_force_sampled_max_rel": float(np.linalg.norm(f_samples, axis=0).max() / weight),
+           "net_torque_sampled_max_rel": float(np.linalg.norm(t_samples, axis=0).max() / (weight * radius)),
+           "averages_from_momenta": exact}
     ok = (res["net_force_rel"] < o.force_tol and res["net_torque_rel"] < o.force_tol and res["kinetic_energy_rel"] < o.energy_tol
           and res["force_band_rel"] < o.band_tol and slipping == 0)
     return ok, res
