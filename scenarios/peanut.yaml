@@ -1,9 +1,9 @@
 # A user mesh: the peanut-shaped foam part in meshes/peanut.stl (mm, 120 x 49 x 49 mm), turned
-# 30 deg about z on the table: a rounded body resting on a single lowest node. Synthesis, hand
-# pregrasp and arm only by default: its closing runs (body FMU built on the first run, 94 s; closing
-# 4 min for 6 s of numerical time) but reaches no static equilibrium yet: at rest (kinetic energy
-# 1e-10 of weight x radius) the net force stays at 8.5 % of its 0.07 N weight (tolerance 5 %).
-# Remove `stop_after` to try it.
+# 30 deg about z on the table. As meshed it rests on a single lowest node, 22.8 mm from below its
+# centre of mass: the run first turns it onto its resting pose (object.settle, the default: it tips
+# 0.29 deg onto its second lobe, as a real one settles before the robot sees it), then plans and
+# closes on that. Its body FMU is built on the first run (4-8 min) and cached under .cache/fmus/; the
+# quasi-static closing then takes about 3 s (thresholds 0.280 / 0.355 / 0.132 N, held in the lift check).
 name: peanut
 description: non-primitive shape from an STL file, paper foam
 object:
@@ -16,8 +16,9 @@ material:
   E: 4.928 MPa
   nu: 0.39
   mu: 0.5
-stop_after: arm
-# The motors' closing paths (simulation.paths: hand, the default) cannot close this grasp: a
-# broken-away finger stalls on its outer-joint stop (issue 15): straight paths along the normals.
+# Straight closing paths along the normals: the motors' paths (simulation.paths: hand, the default)
+# reach only 2 mm past the pregrasp (a broken-away finger on its outer-joint stop, issue 15); on them
+# the quasi-static path finds no equilibrium and the dynamic fallback holds the peanut after 14
+# increments (0.488 / 0.596 / 0.104 N, about 7 min).
 simulation:
   paths: straight

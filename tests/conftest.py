@@ -94,6 +94,18 @@ def sphere_scenario_run(tmp_path_factory):
 
 
 @pytest.fixture(scope="session")
+def peanut_run(tmp_path_factory):
+    """The bundled peanut scenario (a rounded user mesh that the run first turns onto its resting pose;
+    straight paths, the quasi-static closing) run end to end into a temporary folder: the RunReport
+    (stages: object, synthesis, closing with its body FMU). The body is built on the first run (4-8
+    min of CPU, then cached under .cache/fmus/); the closing takes seconds."""
+    from orchestrator.run.pipeline import run_scenario
+    from orchestrator.run.scenario import load_scenario
+
+    return run_scenario(load_scenario(REPO / "scenarios" / "peanut.yaml"), tmp_path_factory.mktemp("runs"))
+
+
+@pytest.fixture(scope="session")
 def cube_run(tmp_path_factory):
     """`softgrasp run scenarios/cube.yaml` once per session (about a minute, the committed cube FMU):
     (exit code, result folder). Tests read the folder; they never change it."""

@@ -158,26 +158,18 @@ def test_rounded_paper_objects_close_and_hold(name, request):
     assert r.lift_slip.max() < ClosingOptions().slip_tol
 
 
-def test_concave_user_mesh_touches_after_the_clearance():
+@pytest.mark.slow
+def test_concave_user_mesh_touches_after_the_clearance(peanut_run):
     """The peanut (a saddle-shaped waist): every fingertip touches after travelling the 2 mm
-    clearance, not before. Generator version 1 counted a facet whose plane the centre was behind,
-    beside the facet, as a penetration of R + distance: on concave regions fingers 'touched' 0.7 mm
-    early and the closing never ended. Builds the peanut's body FMU (about 1.5 min)."""
+    clearance, not before, on the dynamic path. Generator version 1 counted a facet whose plane the
+    centre was behind, beside the facet, as a penetration of R + distance: on concave regions fingers
+    'touched' 0.7 mm early and the closing never ended. The peanut's body FMU is the run's (built on
+    the first run: conftest.peanut_run)."""
     from dataclasses import replace
-    from pathlib import Path
 
-    from orchestrator.run import pipeline as P
-    from orchestrator.grasp.liftable import GraspContacts
-    from orchestrator.run.resolve import resolve
-    from orchestrator.run.scenario import load_scenario
-
-    scn = load_scenario(Path(__file__).resolve().parent.parent / "scenarios" / "peanut.yaml")
-    obj = P.prepare_object(scn)
-    grasp = P.synthesize_grasp(scn, obj)
-    contacts = GraspContacts(grasp.points, grasp.normals)
-    run = resolve(scn)
-    options = replace(run.closing, end_time=1.0)
-    r = close_grasp(body_fmu(obj.mesh, contacts), contacts, run.body_parameters, options)
+    clo = peanut_run.stages["closing"]
+    options = replace(ClosingOptions(), end_time=1.0)
+    r = close_grasp(clo.fmu, clo.contacts, {"rho": 50.0, "mu": 0.5}, options)
     tr = r.trace
     for f in range(3):
         assert r.touch_times[f] is not None
@@ -185,6 +177,44 @@ def test_concave_user_mesh_touches_after_the_clearance():
         start = tr.iloc[0][[f"c{f}x", f"c{f}y", f"c{f}z"]].to_numpy(float)
         at = tr[tr.time >= r.touch_times[f]].iloc[0][[f"c{f}x", f"c{f}y", f"c{f}z"]].to_numpy(float)
         assert np.linalg.norm(at - start) == pytest.approx(options.approach_gap, abs=0.5e-3)
+
+
+@pytest.mark.slow
+def test_peanut_reaches_equilibrium_and_is_held(peanut_run):
+    """Issue 14, items 3-4: scenarios/peanut.yaml runs to the end. Turned onto its resting pose (it
+    lay on one node 22.8 mm from below its centre of mass; now on one node of each lobe), the
+    quasi-static closing reaches static equilibrium without falling back to the dynamic path (its
+    largest node force imbalance below 1e-6 of the 0.076 N weight), the thresholds hold twice the
+    weight and the lift check holds it without the table."""
+    s = peanut_run.summary
+    assert peanut_run.status == "complete", s["closing"].get("reason")
+    rest = s["object"]["resting"]
+    assert rest["turned"] and len(rest["support_nodes"]) == 2 and rest["com_offset_mm"] == pytest.approx(22.8, abs=0.1)
+    c = s["closing"]
+    assert c["method"] == "quasistatic" and c["fallback_reason"] is None
+    assert c["equilibrium"] and c["stable"], c["reason"]
+    weight = s["object"]["mass_kg"] * G
+    assert c["residuals"]["node_force_max_N"] < 1e-6 * weight
+    assert np.all(np.array(c["thresholds_N"]) > 0)
+    assert max(c["lift_slip_mm"]) < ClosingOptions().slip_tol * 1e3 and c["com_drop_mm"] < ClosingOptions().slip_tol * 1e3
+
+
+@pytest.mark.slow
+def test_peanut_dynamic_closing_reaches_equilibrium_on_averages(peanut_run):
+    """The dynamic path on the same settled peanut: the equilibrium judged on the window's time-averaged
+    net force and torque (the momenta) is reached, below the tolerance, and the grasp is held. The
+    sampled net force is reported beside it. Its thresholds sum within 5 % of the quasi-static path's
+    (per finger they differ more: the dynamic path's inertial transients slip the contacts by a few
+    micrometres, which the quasi-static path, sticking throughout, does not)."""
+    clo = peanut_run.stages["closing"]
+    r = close_grasp(clo.fmu, clo.contacts, {"rho": 50.0, "mu": 0.5}, ClosingOptions())
+    assert r.equilibrium and r.stable, r.reason
+    res = r.residuals
+    assert res["averages_from_momenta"] == 1.0
+    assert res["net_force_rel"] < ClosingOptions().force_tol and res["net_torque_rel"] < ClosingOptions().force_tol
+    assert res["net_force_sampled_max_rel"] >= res["net_force_rel"] - 1e-12
+    qs = np.array(peanut_run.summary["closing"]["thresholds_N"])
+    assert r.thresholds.sum() == pytest.approx(qs.sum(), rel=0.05)
 
 
 def test_momenta_give_the_time_averaged_net_force_and_torque(cube):
