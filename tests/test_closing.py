@@ -158,26 +158,18 @@ def test_rounded_paper_objects_close_and_hold(name, request):
     assert r.lift_slip.max() < ClosingOptions().slip_tol
 
 
-def test_concave_user_mesh_touches_after_the_clearance():
+@pytest.mark.slow
+def test_concave_user_mesh_touches_after_the_clearance(peanut_run):
     """The peanut (a saddle-shaped waist): every fingertip touches after travelling the 2 mm
-    clearance, not before. Generator version 1 counted a facet whose plane the centre was behind,
-    beside the facet, as a penetration of R + distance: on concave regions fingers 'touched' 0.7 mm
-    early and the closing never ended. Builds the peanut's body FMU (about 1.5 min)."""
+    clearance, not before, on the dynamic path. Generator version 1 counted a facet whose plane the
+    centre was behind, beside the facet, as a penetration of R + distance: on concave regions fingers
+    'touched' 0.7 mm early and the closing never ended. The peanut's body FMU is the run's (built on
+    the first run: conftest.peanut_run)."""
     from dataclasses import replace
-    from pathlib import Path
 
-    from orchestrator.run import pipeline as P
-    from orchestrator.grasp.liftable import GraspContacts
-    from orchestrator.run.resolve import resolve
-    from orchestrator.run.scenario import load_scenario
-
-    scn = load_scenario(Path(__file__).resolve().parent.parent / "scenarios" / "peanut.yaml")
-    obj = P.prepare_object(scn)
-    grasp = P.synthesize_grasp(scn, obj)
-    contacts = GraspContacts(grasp.points, grasp.normals)
-    run = resolve(scn)
-    options = replace(run.closing, end_time=1.0)
-    r = close_grasp(body_fmu(obj.mesh, contacts), contacts, run.body_parameters, options)
+    clo = peanut_run.stages["closing"]
+    options = replace(ClosingOptions(), end_time=1.0)
+    r = close_grasp(clo.fmu, clo.contacts, {"rho": 50.0, "mu": 0.5}, options)
     tr = r.trace
     for f in range(3):
         assert r.touch_times[f] is not None
@@ -185,3 +177,98 @@ def test_concave_user_mesh_touches_after_the_clearance():
         start = tr.iloc[0][[f"c{f}x", f"c{f}y", f"c{f}z"]].to_numpy(float)
         at = tr[tr.time >= r.touch_times[f]].iloc[0][[f"c{f}x", f"c{f}y", f"c{f}z"]].to_numpy(float)
         assert np.linalg.norm(at - start) == pytest.approx(options.approach_gap, abs=0.5e-3)
+
+
+@pytest.mark.slow
+def test_peanut_reaches_equilibrium_and_is_held(peanut_run):
+    """Issue 14, items 3-4: scenarios/peanut.yaml runs to the end. Turned onto its resting pose (it
+    lay on one node 22.8 mm from below its centre of mass; now on one node of each lobe), the
+    quasi-static closing reaches static equilibrium without falling back to the dynamic path (its
+    largest node force imbalance below 1e-6 of the 0.076 N weight), the thresholds hold twice the
+    weight and the lift check holds it without the table."""
+    s = peanut_run.summary
+    assert peanut_run.status == "complete", s["closing"].get("reason")
+    rest = s["object"]["resting"]
+    assert rest["turned"] and len(rest["support_nodes"]) == 2 and rest["com_offset_mm"] == pytest.approx(22.8, abs=0.1)
+    c = s["closing"]
+    assert c["method"] == "quasistatic" and c["fallback_reason"] is None
+    assert c["equilibrium"] and c["stable"], c["reason"]
+    weight = s["object"]["mass_kg"] * G
+    assert c["residuals"]["node_force_max_N"] < 1e-6 * weight
+    assert np.all(np.array(c["thresholds_N"]) > 0)
+    assert max(c["lift_slip_mm"]) < ClosingOptions().slip_tol * 1e3 and c["com_drop_mm"] < ClosingOptions().slip_tol * 1e3
+
+
+@pytest.mark.slow
+def test_peanut_dynamic_closing_reaches_equilibrium_on_averages(peanut_run):
+    """The dynamic path on the same settled peanut: the equilibrium judged on the window's time-averaged
+    net force and torque (the momenta) is reached, below the tolerance, and the grasp is held. The
+    sampled net force is reported beside it. Its thresholds sum within 5 % of the quasi-static path's
+    (per finger they differ more: the dynamic path's inertial transients slip the contacts by a few
+    micrometres, which the quasi-static path, sticking throughout, does not)."""
+    clo = peanut_run.stages["closing"]
+    r = close_grasp(clo.fmu, clo.contacts, {"rho": 50.0, "mu": 0.5}, ClosingOptions())
+    assert r.equilibrium and r.stable, r.reason
+    res = r.residuals
+    assert res["averages_from_momenta"] == 1.0
+    assert res["net_force_rel"] < ClosingOptions().force_tol and res["net_torque_rel"] < ClosingOptions().force_tol
+    assert res["net_force_sampled_max_rel"] >= res["net_force_rel"] - 1e-12
+    qs = np.array(peanut_run.summary["closing"]["thresholds_N"])
+    assert r.thresholds.sum() == pytest.approx(qs.sum(), rel=0.05)
+
+
+def test_momenta_give_the_time_averaged_net_force_and_torque(cube):
+    """The equilibrium's net force and torque are the changes of the body's momentum and angular
+    momentum (about the COM) over the window divided by its duration (sim.closing._Momenta): they
+    equal the time averages of the FMU's own fNet and tNet outputs, integrated here on 0.1 ms
+    samples while the cube settles on the table and a fingertip is pushed into it off its centre."""
+    from orchestrator.sim.body import GraspBody
+    from orchestrator.sim.closing import TRACE_OUTPUTS, _Momenta, closing_parameters, finger_track
+
+    _mesh, contacts, fmu = cube
+    params = closing_parameters({"rho": 50.0, "mu": 0.5}, OPTIONS)
+    track = finger_track(contacts, fmu, 0.01, OPTIONS.approach_gap, None)
+    dt, n = 1e-4, 300
+    with GraspBody(fmu, params, track.starts, list(TRACE_OUTPUTS)) as body:
+        mom = _Momenta(body, fmu, params)
+        p0 = mom.read()
+        for i in range(n):
+            s = np.array([min(3e-3, 3e-3 * (i + 1) / n), 0.0, 0.0])
+            body.step(dt, track.centres(s))
+        p1 = mom.read()
+        tr = body.trace()
+    f = tr[["fNetx", "fNety", "fNetz"]].to_numpy()
+    t = tr[["tNetx", "tNety", "tNetz"]].to_numpy()
+    f_avg = np.trapezoid(f, dx=dt, axis=0) / (n * dt)
+    t_avg = np.trapezoid(t, dx=dt, axis=0) / (n * dt)
+    rate = (p1 - p0) / (n * dt)
+    assert np.abs(f).max() > 0.01 and np.abs(t).max() > 1e-4   # forces and torques that vary
+    assert np.linalg.norm(rate[:3] - f_avg) < 0.02 * np.linalg.norm(f_avg)
+    assert np.linalg.norm(rate[3:] - t_avg) < 0.02 * np.linalg.norm(t_avg)
+
+
+def test_equilibrium_is_judged_on_averages_not_on_aliased_samples():
+    """A vibration at 912 Hz of pseudo-time (the peanut's fastest lightly damped mode: its lightest
+    surface nodes on their tetrahedra) sampled every 1 ms shows a net force of 6 % of the weight in
+    the samples, aliased to 88 Hz; its time average is nil and the momentum does not change: at
+    equilibrium. A steady net force of the same size changes the momentum: not at equilibrium."""
+    import pandas as pd
+
+    from orchestrator.sim.closing import _equilibrium
+
+    o, weight, radius = ClosingOptions(), 0.0757, 0.06
+    t = np.arange(51) * 1e-3
+    tr = pd.DataFrame({"time": t})
+    vib = 0.06 * weight * np.sin(2 * np.pi * 912.0 * t + 0.3)
+    for ax, v in zip("xyz", (vib, 0.5 * vib, 0 * t)):
+        tr[f"fNet{ax}"] = v
+        tr[f"tNet{ax}"] = 0.0
+    tr["kineticEnergy"] = 1e-12
+    for f in range(3):
+        tr[f"fn{f}"], tr[f"slipping{f}"] = 0.3, 0.0
+    rest = np.zeros(6)
+    ok, res = _equilibrium(tr, weight, radius, o, rest, rest)
+    assert ok and res["net_force_rel"] == 0 and res["net_force_sampled_max_rel"] > 0.05
+    pushed = rest + np.array([0.06 * weight * 0.05, 0, 0, 0, 0, 0])
+    ok, res = _equilibrium(tr, weight, radius, o, rest, pushed)
+    assert not ok and res["net_force_rel"] == pytest.approx(0.06, rel=1e-9)

@@ -15,7 +15,7 @@ from __future__ import annotations
 import hashlib
 import itertools
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -135,6 +135,9 @@ class BodyFMU:
     compile_s: float
     far_side_guard: bool = False  # a shared body (several grasps): see modelgen.GraspBodySpec.far_side_guard
     grasps: int = 1               # how many grasps' facet candidates the body carries
+    # the mesh in the FMU's table frame: rest node positions (N, 3) m and lumped node volumes (N,) m^3
+    rest_nodes: np.ndarray | None = field(default=None, compare=False, repr=False)
+    node_volumes: np.ndarray | None = field(default=None, compare=False, repr=False)
 
 
 def _grasps(contacts) -> list[GraspContacts]:
@@ -197,7 +200,8 @@ def body_fmu(mesh, contacts, *, R: float = 0.01, options: ClosingOptions = Closi
 
     def result(path, key, cached, codegen_s=0.0, compile_s=0.0):
         return BodyFMU(Path(path), key, cached, spec.model_name, shift, float(vol.sum()), radius, spec.contact_facets,
-                       codegen_s, compile_s, spec.far_side_guard, len(_grasps(contacts)))
+                       codegen_s, compile_s, spec.far_side_guard, len(_grasps(contacts)),
+                       np.array(spec.nodes, float), np.array(vol, float))
 
     if out is None:
         for committed in sorted(FMU_DIR.glob("*.fmu")):
