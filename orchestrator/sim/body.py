@@ -41,6 +41,9 @@ PAPER_FMU_NAMES = {"sphere": "GraspBodySphere", "cube": "GraspBodyCube", "cylind
 CANDIDATE_MARGIN = 0.006
 #: nodes this close to the table at rest may touch it, m
 TABLE_BAND = 0.004
+#: contact candidates face the finger: their outward normal . the contact's outward normal >= this
+#: (perpendicular facets, e.g. across a cube's edge, stay; the far side of a thin feature goes)
+FACING_MIN = -0.1
 
 
 class BodyMeshError(SoftGraspError):
@@ -86,13 +89,30 @@ def point_triangle_distance(p: np.ndarray, tri: np.ndarray) -> float:
 
 
 def contact_candidates(nodes: np.ndarray, faces: np.ndarray, paths: list[np.ndarray], R: float,
-                       margin: float) -> tuple[tuple[int, ...], ...]:
-    """Per finger, the surface facets (rows of faces (F, 3)) within R + margin of any point of its
-    fingertip-centre path (P, 3)."""
+                       margin: float, normals: np.ndarray | None = None) -> tuple[tuple[int, ...], ...]:
+    """Per finger, the surface facets (rows of faces (F, 3), outward) within R + margin of any point of
+    its fingertip-centre path (P, 3) that face the finger: the cosine between their outward normal and
+    the finger's outward contact normal (``normals`` (3, 3); None: every facet) is at least
+    ``FACING_MIN``.
+
+    A facet facing away is the far side of a feature thinner than the fingertip (a star's arm, a
+    thin wall) or the other side of a sharp edge: the fingertip, pressing from outside, cannot touch
+    it, but the model's facet contact would count a centre behind its plane, over the facet, as a
+    penetration of R plus the depth behind it (thousands of newtons at the first state). Dropping it
+    loses no contact: an edge it shares with a facet facing the finger is that facet's edge too."""
+    facing = None
+    if normals is not None:
+        # not BLAS (portable): the candidates must not depend on the CPU
+        cross = portable.cross3(nodes[faces[:, 1]] - nodes[faces[:, 0]], nodes[faces[:, 2]] - nodes[faces[:, 0]])
+        unit = cross / portable.norm3(cross)[:, None]
+        n = np.asarray(normals, float)
+        facing = np.stack([portable.dot3(unit, n[f]) for f in range(len(n))], axis=1) >= FACING_MIN  # (F, fingers)
     out = []
-    for path in paths:
+    for f, path in enumerate(paths):
         chosen = []
         for t, face in enumerate(faces):
+            if facing is not None and not facing[t, f]:
+                continue
             tri = nodes[face]
             if min(point_triangle_distance(p, tri) for p in path) <= R + margin:
                 chosen.append(t)
@@ -164,7 +184,8 @@ def body_spec(mesh, contacts, *, R: float, gap: float, max_depth: float, law: La
     nodes, shift = on_table(np.asarray(mesh.nodes))
     faces = np.asarray(mesh.surface_faces)
     moved = [GraspContacts(g.points + np.array([0, 0, shift]), g.normals) for g in grasps]
-    per_grasp = [contact_candidates(nodes, faces, straight_paths(m, R, gap, max_depth), R, margin) for m in moved]
+    per_grasp = [contact_candidates(nodes, faces, straight_paths(m, R, gap, max_depth), R, margin, m.normals)
+                 for m in moved]
     cands = tuple(tuple(sorted(set().union(*(c[f] for c in per_grasp)))) for f in range(3))
     table = tuple(int(i) for i in np.flatnonzero(nodes[:, 2] < table_band))
     starts = tuple(tuple(float(x) for x in moved[0].points[f] + (R + gap) * moved[0].normals[f]) for f in range(3))
