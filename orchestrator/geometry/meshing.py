@@ -270,9 +270,12 @@ class TetMesh:
         """The same mesh turned by the proper rotation ``rotation`` (3, 3) about the origin (its
         centre of mass, in the object frame); node numbering and tets unchanged."""
         R = np.asarray(rotation, dtype=np.float64).reshape(3, 3)
-        if not (np.allclose(R @ R.T, np.eye(3), atol=1e-12) and np.linalg.det(R) > 0):
+        if not (np.allclose(R @ R.T, np.eye(3), atol=1e-9) and np.linalg.det(R) > 0):
             raise MeshError("not a proper rotation matrix", source=self.name or "TetMesh")
-        return TetMesh(self.nodes @ R.T, self.tets, self.surface_faces, name=self.name, exact_volume=self.exact_volume)
+        from .resting import rotate
+
+        return TetMesh(rotate(R, self.nodes), self.tets, self.surface_faces, name=self.name,
+                       exact_volume=self.exact_volume)
 
     # ---- geometry -------------------------------------------------------------------------------
     def volumes(self) -> np.ndarray:

@@ -23,7 +23,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = ["RestingPose", "resting_pose", "contact_patch"]
+__all__ = ["RestingPose", "resting_pose", "contact_patch", "rotate"]
 
 #: relative height tolerance (of the body size) for points that touch the table together (round-off)
 _TOUCH_TOL = 1e-9
@@ -68,15 +68,15 @@ def _nearest_on_hull(xy: np.ndarray, q: np.ndarray) -> tuple[np.ndarray, tuple[i
 
     k = len(xy)
     if k == 1:
-        return xy[0], (0,), float(np.linalg.norm(q - xy[0]))
+        return xy[0], (0,), math.hypot(*(q - xy[0]))
     try:
         ring = list(ConvexHull(xy).vertices) if k >= 3 else None
     except QhullError:   # collinear points: the support is a segment
         ring = None
     if ring is None:
         d = xy - xy[0]
-        axis = d[np.argmax(np.linalg.norm(d, axis=1))]
-        t = d @ axis
+        axis = d[np.argmax(d[:, 0] * d[:, 0] + d[:, 1] * d[:, 1])]
+        t = d[:, 0] * axis[0] + d[:, 1] * axis[1]
         ring = [int(np.argmin(t)), int(np.argmax(t))]
     else:
         # inside a proper polygon (counter-clockwise ring from qhull)?
@@ -92,19 +92,42 @@ def _nearest_on_hull(xy: np.ndarray, q: np.ndarray) -> tuple[np.ndarray, tuple[i
     edges = list(zip(ring, ring[1:] + ring[:1])) if len(ring) >= 3 else [tuple(ring)]
     for a, b in edges:
         e = xy[b] - xy[a]
-        t = float(np.clip((q - xy[a]) @ e / (e @ e), 0.0, 1.0))
+        r = q - xy[a]
+        t = float(np.clip((r[0] * e[0] + r[1] * e[1]) / (e[0] * e[0] + e[1] * e[1]), 0.0, 1.0))
         p = xy[a] + t * e
-        d = float(np.linalg.norm(q - p))
+        d = math.hypot(*(q - p))
         on = (a,) if t == 0.0 else (b,) if t == 1.0 else (a, b)
         if d < best[0] - 1e-15:
             best = (d, p, on)
     return best[1], best[2], best[0]
 
 
+# Elementwise arithmetic in a fixed order, never BLAS (``@``, ``np.dot``, ``einsum``) or vectorised sums,
+# whose last bits depend on the CPU's kernels: the turned mesh's coordinates are literals of the body
+# model, whose text is the FMU's cache key (the same rule as orchestrator.model.portable).
+
+def _dot(u: np.ndarray, v: np.ndarray) -> np.ndarray:
+    return u[..., 0] * v[..., 0] + u[..., 1] * v[..., 1] + u[..., 2] * v[..., 2]
+
+
+def _cross(u: np.ndarray, v: np.ndarray) -> np.ndarray:
+    return np.stack([u[..., 1] * v[..., 2] - u[..., 2] * v[..., 1], u[..., 2] * v[..., 0] - u[..., 0] * v[..., 2],
+                     u[..., 0] * v[..., 1] - u[..., 1] * v[..., 0]], axis=-1)
+
+
+def rotate(R: np.ndarray, points: np.ndarray) -> np.ndarray:
+    """``points`` (..., 3) turned by the rotation matrix ``R`` (3, 3), portably (R p for each row)."""
+    return np.stack([_dot(points, R[k]) for k in range(3)], axis=-1)
+
+
+def _matmul(A: np.ndarray, B: np.ndarray) -> np.ndarray:
+    return np.array([[A[i, 0] * B[0, j] + A[i, 1] * B[1, j] + A[i, 2] * B[2, j] for j in range(3)] for i in range(3)])
+
+
 def _rotation(axis: np.ndarray, angle: float) -> np.ndarray:
-    a = axis / np.linalg.norm(axis)
+    a = axis / math.sqrt(float(_dot(axis, axis)))
     K = np.array([[0.0, -a[2], a[1]], [a[2], 0.0, -a[0]], [-a[1], a[0], 0.0]])
-    return np.eye(3) + math.sin(angle) * K + (1.0 - math.cos(angle)) * (K @ K)
+    return np.eye(3) + math.sin(angle) * K + (1.0 - math.cos(angle)) * _matmul(K, K)
 
 
 def resting_pose(points, com, *, patch_radius: float = 0.0, sink: float = 0.0, max_pivots: int = 100) -> RestingPose:
@@ -130,7 +153,7 @@ def resting_pose(points, com, *, patch_radius: float = 0.0, sink: float = 0.0, m
     offset0 = None
     pivots = 0
     for _ in range(max_pivots + 1):
-        p = (pts0[hull_idx] - c) @ total.T          # hull points in the present pose, about the COM
+        p = rotate(total, pts0[hull_idx] - c)      # hull points in the present pose, about the COM
         on = _touching(p, tol)
         nearest, at, dist = _nearest_on_hull(p[on, :2], np.zeros(2))
         if offset0 is None:
@@ -145,18 +168,18 @@ def resting_pose(points, com, *, patch_radius: float = 0.0, sink: float = 0.0, m
         else:                      # about a vertex: the axis is horizontal, normal to the COM's direction
             d = -q[:2]
             axis = np.array([-d[1], d[0], 0.0])
-        axis /= np.linalg.norm(axis)
+        axis /= math.sqrt(float(_dot(axis, axis)))
         # rotating by +angle about the axis through q must lower the COM (at the origin)
-        if (np.cross(axis, -q))[2] > 0:
+        if _cross(axis, -q)[2] > 0:
             axis = -axis
         r = p - q
-        r_perp = r - np.outer(r @ axis, axis)
+        r_perp = r - _dot(r, axis)[:, None] * axis
         A = r_perp[:, 2]                            # z(angle) = A cos + B sin
-        B = np.cross(axis, r_perp)[:, 2]
+        B = _cross(axis, r_perp)[:, 2]
         # smallest angle in (0, pi) at which a point not on the axis comes down to the table
         cand = []
         for a_, b_, rp in zip(A, B, r_perp):
-            if np.linalg.norm(rp) <= tol or b_ >= 0:  # on the axis, or rising
+            if math.sqrt(float(_dot(rp, rp))) <= tol or b_ >= 0:  # on the axis, or rising
                 continue
             ang = math.atan2(a_, -b_)                 # root of a cos + b sin = 0 with z decreasing
             if ang > 1e-12:
@@ -166,8 +189,8 @@ def resting_pose(points, com, *, patch_radius: float = 0.0, sink: float = 0.0, m
         angle = min(cand)
         R = _rotation(axis, angle)
         # rotate about q: p' = q + R (p - q); as a rotation about the COM plus a translation
-        total = R @ total
+        total = _matmul(R, total)
         pivots += 1
-    on = _touching((pts0 - c) @ total.T, tol)
+    on = _touching(rotate(total, pts0 - c), tol)
     angle = math.acos(max(-1.0, min(1.0, (np.trace(total) - 1.0) / 2.0)))
     return RestingPose(total, tuple(int(i) for i in on), float(offset0), angle, pivots)
