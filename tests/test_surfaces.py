@@ -16,9 +16,10 @@ whose text names the defect and where it is. Bounds, and why:
 - volume within 3 % of the repaired surface's (mesh_file matches the volume of the surface it
   meshes; the decimated scan may differ from its dense input by its decimation's -0.05..-0.4 %);
 - node count within 15 % of the target (the API's promise; the search usually ends within 8 %).
-About 75 s on 2 cores (each mesh is one fTetWild process of 1-4 runs of about 1 s). Not here yet:
-issue 14's "two of them through `softgrasp run` to a stable lift check": the light (3-13 g) bodies
-of this set reach no static equilibrium in the closing (issue 14, item 3, sim/closing.py).
+About 75 s on 2 cores (each mesh is one fTetWild process of 1-4 runs of about 1 s) without the slow
+test: two of the set through `softgrasp run` (object.mesh) to a stable lift check, the noisy
+scan-like sphere (13 g, settled from one node onto three) and the concave star prism (3 g, straight
+paths); each builds its body FMU on the first run (4-8 min of CPU, then cached under .cache/fmus/).
 """
 
 from __future__ import annotations
@@ -356,3 +357,95 @@ def test_deterministic():
     again = post_process(nodes, tets, mesh.name, mesh.exact_volume)
     assert np.array_equal(again.nodes, mesh.nodes) and np.array_equal(again.tets, mesh.tets)
     assert again.content_hash() == mesh.content_hash()
+
+
+#: two of the set through `softgrasp run`: file -> the scenario's settings besides the mesh (modest node
+#: counts: each is a body build). The star at 150 nodes: the hand reaches Algorithm 1's grasp on the
+#: points a fingertip fits (the inner corners are out); straight paths: on the motors' oblique paths two
+#: of its fingers slide at the friction limit and the quasi-static path finds no equilibrium for the
+#: 3 g star (issue 15).
+RUNS = {
+    "noisy_sphere.ply": {"object": {"nodes": 150}},
+    "star_prism.stl": {"object": {"nodes": 150}, "simulation": {"paths": "straight"}},
+}
+
+
+@pytest.fixture(scope="session")
+def surface_run(tmp_path_factory):
+    """surface_run(file) -> (exit code, result folder) of `softgrasp run` on a scenario of that test
+    surface (paper foam, density 50 kg/m^3, on the table at (700, 0) mm), run once per session."""
+    import yaml
+
+    done: dict = {}
+    root = tmp_path_factory.mktemp("surface_runs")
+
+    def run(name: str):
+        if name not in done:
+            stem = Path(name).stem
+            scenario = {"name": stem, "object": {"mesh": str(SURFACES / name), "pose": {"xyz_mm": [700, 0, 40]}},
+                        "material": {"E": "4.928 MPa", "nu": 0.39, "mu": 0.5}}
+            for section, values in RUNS[name].items():
+                scenario.setdefault(section, {}).update(values)
+            path = root / f"{stem}.yaml"
+            path.write_text(yaml.safe_dump(scenario))
+            code = cli.main(["run", str(path), "--out", str(root / "results"), "--quiet"])
+            done[name] = (code, root / "results" / stem)
+        return done[name]
+
+    return run
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name", list(RUNS))
+def test_surface_runs_to_a_stable_lift_check(surface_run, name):
+    """Issue 14: two test surfaces through `softgrasp run` to a stable lift check. The quasi-static
+    closing reaches static equilibrium (largest node force imbalance below 1e-6 of the weight) without
+    the dynamic fallback, and the object hangs from the fingers without the table. The noisy sphere
+    lies on one node 7.8 mm from below its centre of mass as meshed: the run turns it onto three."""
+    import json
+
+    code, folder = surface_run(name)
+    s = json.loads((folder / "summary.json").read_text())
+    c = s["closing"]
+    assert code == 0 and s["status"] == "complete", c.get("reason")
+    assert c["method"] == "quasistatic" and c["fallback_reason"] is None
+    assert c["equilibrium"] and c["stable"], c["reason"]
+    weight = s["object"]["mass_kg"] * 9.81
+    assert c["residuals"]["node_force_max_N"] < 1e-6 * weight
+    assert min(c["thresholds_N"]) > 0
+    assert max(c["lift_slip_mm"]) < 2.0 and c["com_drop_mm"] < 2.0
+    if name == "noisy_sphere.ply":
+        rest = s["object"]["resting"]
+        assert rest["turned"] and len(rest["support_nodes"]) >= 3
+
+
+def test_fingertip_fits_convex_bodies_everywhere_and_not_concave_corners():
+    """grasp.liftable.fingertip_fits: on a convex body the sphere tangent at any surface point clears
+    the surface (the paper's objects: every point fits, so their grasps are unchanged). At the star's
+    inner corners, whose sides open at beta = 113.7 deg, a 10 mm fingertip tangent along the corner's
+    normal cuts the sides by at least R (1 - sin(beta/2)) = 1.63 mm (the least, along the bisector):
+    those points are out. TetMesh.surface_distance agrees with the scalar point-triangle distance."""
+    import math
+
+    from orchestrator.geometry.meshing import paper_object
+    from orchestrator.grasp.liftable import fingertip_fits
+    from orchestrator.sim.body import point_triangle_distance
+
+    R = 0.01
+    for name in ("sphere", "cube", "cylinder"):
+        mesh = paper_object(name)
+        assert fingertip_fits(mesh, mesh.surface_points(), mesh.surface_normals(), R).all(), name
+    _surf, _, mesh, _ = meshed("star_prism.stl")
+    pts, nrm = mesh.surface_points(), mesh.surface_normals()
+    probe = pts[:5] + 0.013 * nrm[:5]
+    brute = [min(point_triangle_distance(p, mesh.nodes[f]) for f in mesh.surface_faces) for p in probe]
+    assert np.allclose(mesh.surface_distance(probe), brute, rtol=0, atol=1e-15)
+    fits = fingertip_fits(mesh, pts, nrm, R)
+    inner = (np.hypot(pts[:, 0], pts[:, 1]) < 17.2e-3) & (np.abs(nrm[:, 2]) < 0.3)   # inner corners (r = 17 mm)
+    assert inner.sum() >= 5 and not fits[inner].any()
+    i_c = 17 * np.array([math.cos(math.radians(36)), math.sin(math.radians(36))])
+    a, b = np.array([40.0, 0.0]) - i_c, 40 * np.array([math.cos(math.radians(72)), math.sin(math.radians(72))]) - i_c
+    beta = math.acos(a @ b / np.linalg.norm(a) / np.linalg.norm(b))
+    overlap = R - mesh.surface_distance(pts[inner] + R * nrm[inner])
+    assert overlap.min() >= 0.8 * R * (1 - math.sin(beta / 2))
+    assert fits.mean() > 0.5      # the flanks and the caps' interiors fit

@@ -338,6 +338,12 @@ class TetMesh:
         n = self._scatter_to_surface(self._face_cross())
         return n / np.linalg.norm(n, axis=1, keepdims=True)
 
+    def surface_distance(self, points) -> np.ndarray:
+        """(K,) Euclidean distance (m) from each of ``points`` (K, 3) m to the surface: the nearest of
+        every surface triangle (:func:`point_triangle_distances`, exact)."""
+        tri = self.nodes[self.surface_faces]
+        return np.array([point_triangle_distances(p, tri).min() for p in np.atleast_2d(np.asarray(points, float))])
+
     def surface_node_areas(self) -> np.ndarray:
         """(K,) area associated with each surface node, m^2: a third of each adjacent face's area
         (barycentric lumping; they sum to the surface area). Order of ``surface_nodes()``."""
@@ -445,6 +451,37 @@ class TetMesh:
         import trimesh
 
         return trimesh.Trimesh(self.nodes.copy(), self.surface_faces.copy(), process=False)
+
+
+def point_triangle_distances(p: np.ndarray, tri: np.ndarray) -> np.ndarray:
+    """(T,) distances (m) from the point ``p`` (3,) to the triangles ``tri`` (T, 3, 3): the closest
+    point by the Voronoi regions of vertices, edges and face (Ericson, Real-Time Collision Detection,
+    5.1.5), vectorised over the triangles."""
+    a, b, c = tri[:, 0], tri[:, 1], tri[:, 2]
+    ab, ac, ap, bp, cp = b - a, c - a, p - a, p - b, p - c
+
+    def dot(u, v):
+        return u[:, 0] * v[:, 0] + u[:, 1] * v[:, 1] + u[:, 2] * v[:, 2]
+
+    d1, d2, d3, d4, d5, d6 = dot(ab, ap), dot(ac, ap), dot(ab, bp), dot(ac, bp), dot(ab, cp), dot(ac, cp)
+    va, vb, vc = d3 * d6 - d5 * d4, d5 * d2 - d1 * d6, d1 * d4 - d3 * d2
+    with np.errstate(divide="ignore", invalid="ignore"):
+        denom = 1.0 / (va + vb + vc)
+        q = a + ab * (vb * denom)[:, None] + ac * (vc * denom)[:, None]           # inside the face
+        t_ab, t_ac = d1 / (d1 - d3), d2 / (d2 - d6)
+        t_bc = (d4 - d3) / ((d4 - d3) + (d5 - d6))
+    regions = [  # (mask, closest point), the first that holds wins (Ericson's order)
+        ((d1 <= 0) & (d2 <= 0), a),
+        ((d3 >= 0) & (d4 <= d3), b),
+        ((vc <= 0) & (d1 >= 0) & (d3 <= 0), a + ab * t_ab[:, None]),
+        ((d6 >= 0) & (d5 <= d6), c),
+        ((vb <= 0) & (d2 >= 0) & (d6 <= 0), a + ac * t_ac[:, None]),
+        ((va <= 0) & (d4 - d3 >= 0) & (d5 - d6 >= 0), b + (c - b) * t_bc[:, None]),
+    ]
+    for mask, point in reversed(regions):   # applied in reverse, so the first region that holds wins
+        q = np.where(mask[:, None], point, q)
+    r = p - q
+    return np.sqrt(dot(r, r))
 
 
 def _check_closed(faces: np.ndarray, where: str) -> None:

@@ -210,6 +210,14 @@ def _synthesis(run: RunOptions, obj: ObjectModel, n_runner_up: int = 5):
         if len(sel) < 3:
             raise run.error(f"only {len(sel)} surface points have normals within {math.degrees(s.max_normal_tilt):g} deg "
                             "of horizontal", "synthesis.constraints.max_normal_tilt")
+    if s.fingertip_fits:
+        from ..grasp.liftable import fingertip_fits
+
+        fits = fingertip_fits(obj.mesh, obj.points[sel], obj.normals[sel], run.fingertip_radius)
+        if fits.sum() < 3:
+            raise run.error(f"only {int(fits.sum())} of the {len(sel)} pre-selected surface points fit a fingertip of "
+                            f"{run.fingertip_radius * 1e3:g} mm radius", "synthesis.constraints.fingertip_fits")
+        sel = sel[fits]
     pts, nrm = obj.points[sel], obj.normals[sel]
     reach = None
     if s.hand_reach:

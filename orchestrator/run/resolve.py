@@ -68,6 +68,7 @@ class SynthesisOptions:
     rank_executor: str = "local"     # rank_by closing: local or dask (orchestrator.run.batch.map_tasks)
     rank_robustness: bool = False    # rank_by closing: also close at E and mu -+20 %
     rank_fallback: bool = True       # rank_by closing: the dynamic fallback of a failed quasi-static closing
+    fingertip_fits: bool = True      # only surface points a fingertip fits (grasp.liftable.fingertip_fits)
 
 
 @dataclass(frozen=True)
@@ -200,7 +201,7 @@ def resolve(scn: Scenario) -> RunOptions:
     syn = SynthesisOptions(s.q1_max, s.criterion, s.weights.model_dump(), _radians(c.max_normal_tilt),
                            _mm(c.above_table), _radians(c.max_normal_deviation), _mm(c.max_side), c.min_holding,
                            c.hand_reach, scn.material.mu, s.rank_by, s.candidates, s.rank_workers, s.rank_executor,
-                           s.rank_robustness, s.rank_fallback)
+                           s.rank_robustness, s.rank_fallback, fingertip_fits=c.fingertip_fits)
     q_start = None if scn.arm.q_start_deg is None else tuple(math.radians(v) for v in scn.arm.q_start_deg)
     return RunOptions(scenario=scn, name=scn.name, source=scn.source, object=obj, synthesis=syn,
                       fingertip_radius=scn.fingertip.radius * MM, finger_model=scn.hand.finger_model, q_start=q_start,

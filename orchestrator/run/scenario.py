@@ -333,7 +333,8 @@ class Table(_Strict):
 class Constraints(_Strict):
     """Filters on candidate contact triangles (Algorithm 1). The defaults pick liftable grasps as
     ``orchestrator.grasp.liftable.liftable_grasp`` does (so the paper objects give the contacts of their
-    committed body FMUs); set all four to null for the bare Algorithm 1 of the paper."""
+    committed body FMUs); set all four to null (and fingertip_fits to false) for the bare Algorithm 1 of
+    the paper."""
 
     max_normal_tilt: OptDeg = Q("deg", MAX_NORMAL_TILT_DEG, "pre-selection of the point set: outward normals within this angle of "
                                 "horizontal (a finger on a face looking up or down pushes the object into or off the "
@@ -349,6 +350,10 @@ class Constraints(_Strict):
         "orchestrator.grasp.quality.holding_capacity); Algorithm 1 alone can pick contacts at different heights "
         "that only the table keeps up; null: none"))
     hand_reach: bool = Field(False, description="keep only triangles the hand can reach (slower)")
+    fingertip_fits: bool = Field(True, description="keep only surface points a fingertip (fingertip.radius) can "
+                                 "touch: the sphere tangent there along the normal cuts the surface elsewhere by at "
+                                 "most 1 % of its radius (a concave corner or groove narrower than the fingertip is "
+                                 "touched on its sides first); always true on a convex body")
 
 
 class Weights(_Strict):
