@@ -310,7 +310,7 @@ def test_softgrasp_run_cube_takes_the_quasistatic_path(cube_run, cube_static):
     run = resolve(load_scenario(REPO / "scenarios" / "cube.yaml"))
     obj = P.prepare_object(run)
     syn = P.synthesize_grasp(run, obj)
-    paths = P._hand_paths(run, P.plan_hand(run, obj, syn))[0] if run.paths == "hand" else None
+    paths = P._hand_paths(run, P.plan_hand(run, obj, syn), obj.mesh)[0] if run.paths == "hand" else None
     from orchestrator.grasp.liftable import GraspContacts
     from orchestrator.sim.body import body_fmu
 

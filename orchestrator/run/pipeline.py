@@ -222,37 +222,73 @@ class ClosingStage:
     result: object
     paths: object | None             # HandPaths (hand) or None (straight)
     build_s: float
-    path_depth: float | None = None
+    path_depth: np.ndarray | None = None  # (3,) m per FMU finger: how far past the pregrasp its hand path goes
 
 
-def _hand_paths(run: RunOptions, grasp):
-    """The motors' closing paths (TorqueSwitch model) in FMU finger order, max_depth past the pregrasp or
-    as far as every finger's motor and joint ranges allow; (HandPaths (tips, counts), depth m)."""
-    from ..kinematics.finger_paths import closing_motion
+def _hand_paths(run: RunOptions, grasp, mesh=None):
+    """The motors' closing paths (TorqueSwitch model, ``hand.closing_clutch``) in FMU finger order, each
+    finger ``max_depth`` past its reference or as far as its own motor and joint ranges allow (a finger
+    that closes with its outer joint alone reaches its stop after a few mm: its path ends there, it
+    stalls, the others close on); with the object's ``mesh``, where each tip is expected to meet its
+    undeformed surface (the approach slows down before it). (HandPaths, depths (3,) m), FMU finger order."""
+    from ..kinematics.finger_paths import closing_motion, finger_reach
+    from ..sim.body import first_touch
     from ..sim.closing import HandPaths
 
     opts = run.closing
-    last_exc = None
-    for frac in (1.0, 0.75, 0.5, 0.35, 0.25, 0.15, 0.1, 0.05, 0.025, 0.01):
-        depth = opts.max_depth * frac
-        try:
-            m = closing_motion(grasp, np.linspace(0.0, 1.0, 201), depth, start_gap=opts.approach_gap)
-        except InputError as exc:
-            last_exc = exc
-            continue
-        tips, counts = np.empty_like(m.positions), np.empty_like(m.counts)
-        for k, f in enumerate(grasp.assignment):  # hand finger k takes synthesis contact f = FMU finger f
-            tips[:, f], counts[:, f] = m.positions[:, k], m.counts[:, k]
-        return HandPaths(tips, counts), depth
-    raise run.error(f"the hand cannot close: {last_exc.message}", "simulation.max_depth")
+    reach = finger_reach(grasp, run.closing_clutch)
+    if np.any(reach <= 1e-6):
+        k = int(np.argmin(reach))
+        raise run.error(f"the hand cannot close: closing finger {k + 1}'s motor moves its tip away from its contact "
+                        f"(at most {max(reach[k], 0.0) * 1e6:.1f} um along the contact normal)", "simulation.max_depth")
+    depth = np.minimum(opts.max_depth, reach - 1e-6)  # per hand finger, 1 um short of where its motor stalls
+    try:
+        m = closing_motion(grasp, np.linspace(0.0, 1.0, 401), depth, start_gap=opts.approach_gap,
+                           clutch=run.closing_clutch)
+    except InputError as exc:
+        raise run.error(f"the hand cannot close: {exc.message}", "simulation.max_depth") from None
+    tips, counts, depths, miss = np.empty_like(m.positions), np.empty_like(m.counts), np.empty(3), np.empty(3)
+    for k, f in enumerate(grasp.assignment):  # hand finger k takes synthesis contact f = FMU finger f
+        tips[:, f], counts[:, f], depths[f], miss[f] = m.positions[:, k], m.counts[:, k], depth[k], m.miss[k]
+    touch = None
+    if mesh is not None:
+        touch = np.full(3, opts.approach_gap)
+        for f in range(3):
+            i = first_touch(mesh, tips[:, f], run.fingertip_radius)
+            if i is not None:  # the waypoint before it: the approach slows down no later than there
+                touch[f] = float((tips[max(i - 1, 0), f] - tips[0, f]) @ -np.asarray(grasp_normals(grasp, f)))
+    return HandPaths(tips, counts, miss, touch), depths
+
+
+def grasp_normals(grasp, f: int) -> np.ndarray:
+    """The outward normal (3,) of synthesis contact f (FMU finger f) in the pregrasp (object frame)."""
+    return grasp.normals[list(grasp.assignment).index(f)]
+
+
+def traversed(paths, advance: np.ndarray, beyond: float = 1e-3) -> list[np.ndarray]:
+    """Per FMU finger, the waypoints (P, 3) of its hand path (:class:`~orchestrator.sim.closing.HandPaths`,
+    object frame) up to ``beyond`` (m of arc) past the advance ``advance[f]`` (m) the closing reached."""
+    out = []
+    for f in range(3):
+        wp = paths.positions[:, f]
+        arc = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(wp, axis=0), axis=1))])
+        a = float(advance[f]) if np.isfinite(advance[f]) else arc[-1]
+        out.append(wp[arc <= a + beyond])
+    return out
 
 
 def run_closing(run: RunOptions | Scenario, obj: ObjectModel, syn, grasp, *, progress: Progress | None = None) -> ClosingStage:
     """Body FMU (committed, cached or built: ~90 s) and the closing with the lift check, on the path of
     ``simulation.method``: quasi-static (static equilibria by Newton; the dynamic path when it finds
-    none, with the reason in the result) or dynamic (dynamic relaxation in co-simulation)."""
+    none, with the reason in the result) or dynamic (dynamic relaxation in co-simulation).
+
+    On hand paths the body's contact candidates (the facets near the straight paths) are checked against
+    the facets the fingertips passed (:func:`~orchestrator.sim.body.uncovered_facets` along the path up to
+    1 mm past where each finger stopped): if a fingertip came near a facet the FMU does not know, the body
+    is generated again with the hand paths' facets as candidates too (a build of minutes, or the cache)
+    and the closing runs again on it (``result.stats['rebuilt_for_hand_paths']``)."""
     from ..grasp.liftable import GraspContacts
-    from ..sim.body import BodyMeshError, body_fmu
+    from ..sim.body import BodyMeshError, body_fmu, uncovered_facets
     from ..sim.closing import close_grasp
     from ..sim.quasistatic import close_quasistatic
 
@@ -264,17 +300,32 @@ def run_closing(run: RunOptions | Scenario, obj: ObjectModel, syn, grasp, *, pro
     except BodyMeshError as exc:  # refused before a build
         raise run.error(str(exc), "object.mesh" if run.object.mesh_file else "object") from None
     build_s = time.perf_counter() - t0
-    paths, path_depth = _hand_paths(run, grasp) if run.paths == "hand" else (None, None)
+    paths, path_depth = _hand_paths(run, grasp, obj.mesh) if run.paths == "hand" else (None, None)
     if progress:
         progress("closing")
-    if run.method == "quasistatic":
-        result = close_quasistatic(fmu, contacts, run.body_parameters, run.closing, run.quasistatic, mesh=obj.mesh,
-                                   paths=paths)
-        if not run.animation:
-            result.snapshots = []
-    else:
-        result = close_grasp(fmu, contacts, run.body_parameters, run.closing, paths=paths,
-                             snapshots=len(obj.mesh.nodes) if run.animation else 0)
+
+    def close(fmu):
+        if run.method == "quasistatic":
+            result = close_quasistatic(fmu, contacts, run.body_parameters, run.closing, run.quasistatic,
+                                       mesh=obj.mesh, paths=paths)
+            if not run.animation:
+                result.snapshots = []
+            return result
+        return close_grasp(fmu, contacts, run.body_parameters, run.closing, paths=paths,
+                           snapshots=len(obj.mesh.nodes) if run.animation else 0)
+
+    result = close(fmu)
+    if paths is not None:
+        missing = uncovered_facets(fmu, obj.mesh, traversed(paths, result.finger_advance), run.fingertip_radius)
+        if any(missing):
+            t0 = time.perf_counter()
+            fmu = body_fmu(obj.mesh, contacts, R=run.fingertip_radius, options=run.closing, law=run.law,
+                           paths=[paths.positions[:, f] for f in range(3)])
+            build_s += time.perf_counter() - t0
+            result = close(fmu)
+            # the facets (rows of the mesh's surface faces) the first body did not know, per FMU finger
+            result.stats["rebuilt_for_hand_paths"] = "; ".join(f"finger {f + 1}: facets {', '.join(map(str, m))}"
+                                                               for f, m in enumerate(missing) if m)
     return ClosingStage(fmu, contacts, result, paths, build_s, path_depth)
 
 

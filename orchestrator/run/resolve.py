@@ -92,6 +92,7 @@ class RunOptions:
     synthesis: SynthesisOptions
     fingertip_radius: float          # m
     finger_model: str                # the pregrasp's finger model: breakaway, coupled or independent
+    closing_clutch: str              # the TorqueSwitch along hand paths: torque or pregrasp (finger_paths.CLUTCH_MODES)
     q_start: tuple | None            # rad, initial arm joints (None: the ready pose)
     law: Law                         # the body law (structure and values; its values are in body_parameters)
     body_parameters: dict            # grasp-body FMU parameters (FMU names, SI)
@@ -193,7 +194,8 @@ def resolve(scn: Scenario) -> RunOptions:
                            c.hand_reach, scn.material.mu)
     q_start = None if scn.arm.q_start_deg is None else tuple(math.radians(v) for v in scn.arm.q_start_deg)
     return RunOptions(scenario=scn, name=scn.name, source=scn.source, object=obj, synthesis=syn,
-                      fingertip_radius=scn.fingertip.radius * MM, finger_model=scn.hand.finger_model, q_start=q_start,
+                      fingertip_radius=scn.fingertip.radius * MM, finger_model=scn.hand.finger_model,
+                      closing_clutch=scn.hand.closing_clutch, q_start=q_start,
                       law=law_of(scn), body_parameters=body_parameters(scn), inputs_sha256=inputs_hash(scn),
                       closing=closing_options(scn), method=scn.simulation.method,
                       quasistatic=QuasiStaticOptions(), paths=scn.simulation.paths,

@@ -296,6 +296,12 @@ class Hand(_Strict):
         "2 deg tolerance on the paper's objects) or independent (inner and outer solved separately, not a motor state)")
     coupled: Optional[bool] = Field(None, description="older form of finger_model: true = coupled, false = "
                                     "independent; must agree with finger_model when both are given")
+    closing_clutch: Literal["torque", "pregrasp"] = Field(
+        "torque", description="the TorqueSwitch in the closing along hand paths: torque (default; it slips only "
+        "under its breakaway torque, so from the open hand every motor closes its finger 1:3 and a finger whose "
+        "pregrasp relies on a breakaway touches a few mm from its contact; the clutch torque at the thresholds "
+        "is checked) or pregrasp (the fingers keep the pregrasp's breakaway state: a broken-away finger closes "
+        "with its outer joint alone, 45-80 deg off its contact normal on the paper grasps)")
 
     @model_validator(mode="before")
     @classmethod

@@ -135,7 +135,14 @@ def build_summary(run: RunOptions, obj, syn, grasp, plan, clo, timings, status, 
             # every parameter the closing set on the FMU (material, numerics, the fingertips' initial centres)
             "parameters_SI": dict(r.parameters) or dict(run.body_parameters),
             "paths": scn.simulation.paths,
-            "hand_path_depth_mm": None if clo.path_depth is None else clo.path_depth * 1e3,
+            # per synthesis contact (FMU finger): how far past the pregrasp its hand path goes (max_depth, or
+            # where its motor stalls on the outer joint's stop / its tip's path turns away)
+            "hand_path_depth_mm": None if clo.path_depth is None else [float(v) * 1e3 for v in clo.path_depth],
+            # the TorqueSwitch along hand paths (hand.closing_clutch) and, per synthesis contact, how far the hand
+            # path's reference tip centre (on the contact's tangent plane) is from the planned one
+            "hand_path_clutch": scn.hand.closing_clutch if scn.simulation.paths == "hand" else None,
+            "hand_path_miss_mm": (None if clo.paths is None or getattr(clo.paths, "miss", None) is None
+                                  else [float(v) * 1e3 for v in clo.paths.miss]),
             "thresholds_N": [float(v) for v in r.thresholds],
             "thresholds_by_hand_finger_N": by_finger,
             "tangential_N": [float(v) for v in r.tangential],
@@ -169,9 +176,18 @@ def build_summary(run: RunOptions, obj, syn, grasp, plan, clo, timings, status, 
         s["stable"] = bool(r.stable)
         s["reason"] = r.reason
     warnings = []
-    if clo is not None and clo.path_depth is not None and clo.path_depth < scn.simulation.max_depth * 1e-3 - 1e-12:
-        warnings.append(f"the hand's closing paths end {clo.path_depth * 1e3:.1f} mm past the pregrasp (joint ranges), "
-                        f"not simulation.max_depth = {scn.simulation.max_depth:g} mm")
+    if clo is not None and clo.path_depth is not None:
+        for f, d in enumerate(clo.path_depth):
+            if d < scn.simulation.max_depth * 1e-3 * (1 - 1e-5):
+                warnings.append(f"finger {f + 1}'s closing path ends {d * 1e3:.2f} mm past the pregrasp (its motor "
+                                f"stalls there: joint ranges), not simulation.max_depth = {scn.simulation.max_depth:g} mm")
+    rows = s.get("closing", {}).get("thresholds_hand") or []
+    if scn.simulation.paths == "hand" and scn.hand.closing_clutch == "torque":
+        for row in rows:
+            if row["clutch_slips"]:
+                warnings.append(f"hand finger {row['hand_finger']}'s clutch torque at the thresholds "
+                                f"({row['clutch_torque_Nm']:.3f} N m) passes the breakaway torque: the TorqueSwitch "
+                                "would slip, which the closing along hand paths (clutch engaged) does not model")
     if plan is not None and not plan.collision.ok:
         warnings.append(f"approach collision check: {plan.collision.reason}")
     if grasp is not None and grasp.details.get("finger_model") == "independent" and max(abs(v) for v in s["pregrasp"]["coupling_offset_deg"]) > 2:

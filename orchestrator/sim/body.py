@@ -86,15 +86,45 @@ def contact_candidates(nodes: np.ndarray, faces: np.ndarray, paths: list[np.ndar
                        margin: float) -> tuple[tuple[int, ...], ...]:
     """Per finger, the surface facets (rows of faces (F, 3)) within R + margin of any point of its
     fingertip-centre path (P, 3)."""
-    out = []
-    for path in paths:
-        chosen = []
-        for t, face in enumerate(faces):
-            tri = nodes[face]
-            if min(point_triangle_distance(p, tri) for p in path) <= R + margin:
-                chosen.append(t)
-        out.append(tuple(chosen))
-    return tuple(out)
+    return tuple(tuple(sorted(facets_near(nodes, faces, path, R + margin))) for path in paths)
+
+
+def facets_near(nodes: np.ndarray, faces: np.ndarray, path: np.ndarray, reach: float) -> set[int]:
+    """The surface facets (rows of faces (F, 3)) within ``reach`` (m) of any point of ``path`` (P, 3): a
+    bounding-sphere prefilter, then the exact point-triangle distance."""
+    path = np.asarray(path, float).reshape(-1, 3)
+    tri = nodes[np.asarray(faces)]
+    centre = tri.mean(axis=1)
+    radius = np.linalg.norm(tri - centre[:, None], axis=2).max(axis=1)
+    d = np.linalg.norm(path[:, None, :] - centre[None], axis=2)          # (P, F)
+    near = set()
+    for t in np.flatnonzero((d - radius[None]).min(axis=0) <= reach):
+        close = path[d[:, t] - radius[t] <= reach]
+        if min(point_triangle_distance(q, tri[t]) for q in close) <= reach:
+            near.add(int(t))
+    return near
+
+
+def uncovered_facets(fmu: "BodyFMU", mesh, paths, R: float, margin: float = 1e-3) -> list[tuple[int, ...]]:
+    """Per finger, the surface facets a fingertip of radius ``R`` (m) following ``paths[f]`` (P, 3) (tip
+    centres, object frame, m) comes within ``margin`` of, and that are not among the body FMU's contact
+    candidates: the contact model of that FMU does not see them (empty tuples: the FMU covers the paths)."""
+    nodes, _shift = on_table(np.asarray(mesh.nodes, float))
+    faces = np.asarray(mesh.surface_faces)
+    up = np.array([0.0, 0.0, fmu.z_shift])
+    return [tuple(sorted(facets_near(nodes, faces, np.asarray(path, float) + up, R + margin) - set(fmu.candidates[f])))
+            for f, path in enumerate(paths)]
+
+
+def first_touch(mesh, path: np.ndarray, R: float) -> int | None:
+    """Index of the first point of ``path`` (P, 3) (fingertip centres, object frame, m) where a tip of
+    radius ``R`` meets the undeformed surface of ``mesh`` (None: never)."""
+    nodes = np.asarray(mesh.nodes, float)
+    faces = np.asarray(mesh.surface_faces)
+    for i, q in enumerate(np.asarray(path, float)):
+        if facets_near(nodes, faces, q, R):
+            return i
+    return None
 
 
 def straight_paths(contacts: GraspContacts, R: float, gap: float, depth: float, n: int = 9) -> list[np.ndarray]:
@@ -123,15 +153,21 @@ class BodyFMU:
 
 def body_spec(mesh, contacts: GraspContacts, *, R: float, gap: float, max_depth: float, law: Law = NeoHookean(),
               margin: float = CANDIDATE_MARGIN, table_band: float = TABLE_BAND,
-              name: str = "GraspBody") -> tuple[modelgen.GraspBodySpec, float]:
+              name: str = "GraspBody", paths=None) -> tuple[modelgen.GraspBodySpec, float]:
     """What the body model of ``mesh`` for ``contacts`` is generated from, and the object frame's
     shift onto the table (m). ``law`` gives the body law's structure (its parameter values are
-    the FMU's defaults). BodyMeshError when a tetrahedron has no positive volume."""
+    the FMU's defaults). The contact candidates are the facets within R + ``margin`` of the straight
+    paths along the inward normals, and of ``paths[f]`` (P, 3) (other fingertip-centre paths, object
+    frame: the hand's, when they leave that region) when given. BodyMeshError when a tetrahedron has
+    no positive volume."""
     nodes, shift = on_table(np.asarray(mesh.nodes))
     faces = np.asarray(mesh.surface_faces)
     moved = GraspContacts(contacts.points + np.array([0, 0, shift]), contacts.normals)
-    paths = straight_paths(moved, R, gap, max_depth)
-    cands = contact_candidates(nodes, faces, paths, R, margin)
+    cands = contact_candidates(nodes, faces, straight_paths(moved, R, gap, max_depth), R, margin)
+    if paths is not None:
+        up = np.array([0.0, 0.0, shift])
+        cands = tuple(tuple(sorted(set(c) | facets_near(nodes, faces, np.asarray(p, float) + up, R + margin)))
+                      for c, p in zip(cands, paths))
     table = tuple(int(i) for i in np.flatnonzero(nodes[:, 2] < table_band))
     starts = tuple(tuple(float(x) for x in moved.points[f] + (R + gap) * moved.normals[f]) for f in range(3))
     tets = np.asarray(mesh.tets)
@@ -146,8 +182,9 @@ def body_spec(mesh, contacts: GraspContacts, *, R: float, gap: float, max_depth:
 
 def body_fmu(mesh, contacts: GraspContacts, *, R: float = 0.01, options: ClosingOptions = ClosingOptions(),
              law: Law = NeoHookean(), out: Path | None = None, cache_dir: Path | None = None,
-             opt: str = DEFAULT_OPT) -> BodyFMU:
-    """Generate and build (or reuse) the grasp-body FMU for ``mesh`` and ``contacts``.
+             opt: str = DEFAULT_OPT, paths=None) -> BodyFMU:
+    """Generate and build (or reuse) the grasp-body FMU for ``mesh`` and ``contacts`` (``paths``: other
+    fingertip-centre paths whose facets are contact candidates too, :func:`body_spec`).
 
     Reused as they are: a committed FMU in ``fmus/`` built from the same Modelica text, or a valid
     cached build (``cache_dir``, default ``<cache>/fmus``). Cache key: the generated Modelica text
@@ -155,7 +192,8 @@ def body_fmu(mesh, contacts: GraspContacts, *, R: float = 0.01, options: Closing
     versions and flags. The body law's structure (its type and exponents) is part of the text; its
     parameter values (E, nu, ...) and the numerics are FMU parameters, so changing them needs no rebuild.
     """
-    spec, shift = body_spec(mesh, contacts, R=R, gap=options.approach_gap, max_depth=options.max_depth, law=law)
+    spec, shift = body_spec(mesh, contacts, R=R, gap=options.approach_gap, max_depth=options.max_depth, law=law,
+                            paths=paths)
     modelica = body_modelica(spec)
     digest = hashlib.sha256(modelica.encode()).hexdigest()
     vol = spec.network.node_volume

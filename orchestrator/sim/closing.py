@@ -123,9 +123,11 @@ class FingerPaths:
     normal in general), so both kinds of path take the same Newton step on the penetration."""
 
     def __init__(self, contacts: GraspContacts, shift: np.ndarray, R: float, gap: float, waypoints=None,
-                 counts=None):
+                 counts=None, touch=None):
         self.inward = -np.asarray(contacts.normals, float)
         self.counts_wp = None
+        #: (3,) m along each inward normal from the start where the tip is expected to meet the surface
+        self.expected_touch = np.full(3, float(gap)) if touch is None else np.asarray(touch, float).reshape(3)
         if waypoints is None:
             self.starts = contacts.points + shift + (R + gap) * contacts.normals
             self._dirs = -contacts.normals
@@ -147,6 +149,25 @@ class FingerPaths:
     def kind(self) -> str:
         return "straight" if self._wp is None else "hand"
 
+    @property
+    def length(self) -> np.ndarray:
+        """(3,) m, the arc length of each finger's path (inf: straight lines go on)."""
+        return np.full(3, np.inf) if self._wp is None else self._arc[-1].copy()
+
+    def penetration(self, s: np.ndarray) -> np.ndarray:
+        """(3,) m, how far each fingertip has moved along its inward contact normal at advances ``s`` (m):
+        ``s`` itself on straight paths, less on the oblique hand paths. The approach slows down, the
+        increments and ``max_depth`` count in this coordinate on both kinds of path."""
+        s = np.asarray(s, float)
+        if self._wp is None:
+            return s.copy()
+        return np.array([np.interp(s[f], self._arc[:, f], self._pen[:, f]) for f in range(3)])
+
+    def at_end(self, s: np.ndarray) -> np.ndarray:
+        """(3,) whether each finger is at the end of its path: on a hand path, where its motor stalls (the
+        outer joint on its stop) or its tip would turn away from the object; straight lines have no end."""
+        return np.asarray(s, float) >= self.length - 1e-12
+
     def centre(self, f: int, s: float) -> np.ndarray:
         if self._wp is None:
             return self.starts[f] + s * self._dirs[f]
@@ -162,20 +183,20 @@ class FingerPaths:
         return np.array([np.interp(s[f], self._arc[:, f], self.counts_wp[:, f]) for f in range(3)])
 
     def advance(self, s: np.ndarray, inc: float) -> np.ndarray:
-        """Advances (3,) after every finger has moved ``inc`` (m) further along its inward normal."""
+        """Advances (3,) after every finger has moved ``inc`` (m) further along its inward normal; a
+        finger whose hand path ends sooner stops at its end (its motor stalls) and stays there."""
         s = np.asarray(s, float)
         if self._wp is None:
             return s + inc
         out = np.empty(3)
         for f in range(3):
+            end = self._arc[-1, f]
             pen = np.interp(s[f], self._arc[:, f], self._pen[:, f])
-            if pen + inc >= self._pen[-1, f]:  # past the last waypoint: on along the last segment's rate
-                d = self._arc[-1, f] - self._arc[-2, f]
-                rate = (self._pen[-1, f] - self._pen[-2, f]) / d if d > 0 else 1.0
-                out[f] = s[f] + inc / max(rate, 1e-3)
-            else:
-                out[f] = float(np.interp(pen + inc, self._pen[:, f], self._arc[:, f]))
-            out[f] = max(out[f], s[f] + 1e-3 * inc)  # never backwards (a flat stretch of the penetration)
+            if s[f] >= end or pen + inc >= self._pen[-1, f]:
+                out[f] = max(end, s[f])
+                continue
+            out[f] = float(np.interp(pen + inc, self._pen[:, f], self._arc[:, f]))
+            out[f] = min(max(out[f], s[f] + 1e-3 * inc), end)  # never backwards (a flat stretch of the penetration)
         return out
 
 
@@ -186,6 +207,9 @@ class HandPaths:
 
     positions: np.ndarray
     counts: np.ndarray | None = None
+    miss: np.ndarray | None = None  # (3,) m: each finger's reference tip centre from its contact's target
+    touch: np.ndarray | None = None  # (3,) m along each inward normal from the start where the tip meets the
+    #                                  undeformed surface (None: the approach gap, as on straight paths)
 
 
 def finger_track(contacts: GraspContacts, fmu: BodyFMU, R: float, gap: float, paths) -> FingerPaths:
@@ -193,8 +217,15 @@ def finger_track(contacts: GraspContacts, fmu: BodyFMU, R: float, gap: float, pa
     (T, 3, 3) or :class:`HandPaths`."""
     shift = np.array([0.0, 0.0, fmu.z_shift])
     if isinstance(paths, HandPaths):
-        return FingerPaths(contacts, shift, R, gap, paths.positions, paths.counts)
+        return FingerPaths(contacts, shift, R, gap, paths.positions, paths.counts, paths.touch)
     return FingerPaths(contacts, shift, R, gap, paths)
+
+
+def at_max_depth(track: FingerPaths, s: np.ndarray, s_touch: np.ndarray, o: ClosingOptions) -> bool:
+    """Whether the closing can go no deeper: a finger has pressed ``max_depth`` past its touch along its
+    contact normal, or every finger is at the end of its (hand) path."""
+    pressed = track.penetration(s) - track.penetration(s_touch)
+    return bool(np.any(pressed >= o.max_depth - 1e-12) or np.all(track.at_end(s)))
 
 
 def node_displacements(body: "GraspBody", n_nodes: int) -> np.ndarray:
@@ -217,14 +248,15 @@ class _Closing:
         self.target = np.zeros(3)
         self.snapshots: list = []
 
-    def approach(self, fn: np.ndarray, t: float, o: ClosingOptions) -> None:
-        """Each finger moves toward its contact, slowly over the last ``slow_zone``, until it touches."""
+    def approach(self, fn: np.ndarray, t: float, o: ClosingOptions, track: FingerPaths) -> None:
+        """Each finger moves toward its contact, slowly over the last ``slow_zone`` before the expected touch
+        (along its contact normal: an oblique hand path is longer), until it touches."""
+        near = track.penetration(self.s) >= track.expected_touch - o.slow_zone
         for f in range(3):
             if self.s_touch[f] is None and fn[f] > 0:
                 self.s_touch[f], self.touch_t[f] = self.s[f], t
             if self.s_touch[f] is None:
-                near = self.s[f] >= o.approach_gap - o.slow_zone
-                self.s[f] += (o.touch_speed if near else o.approach_speed) * o.step
+                self.s[f] += (o.touch_speed if near[f] else o.approach_speed) * o.step
         if all(v is not None for v in self.s_touch):
             self.phase, self.hold_since, self.target = "hold", t, self.s.copy()
 
@@ -247,8 +279,8 @@ class _Closing:
         self.target = track.advance(self.s, float(np.clip(inc, o.min_increment, o.max_increment)))
         self.phase = "advance"
 
-    def at_max_depth(self, o: ClosingOptions) -> bool:
-        return any(self.s[f] - self.s_touch[f] >= o.max_depth for f in range(3))
+    def at_max_depth(self, o: ClosingOptions, track: FingerPaths) -> bool:
+        return at_max_depth(track, self.s, np.array(self.s_touch, float), o)
 
 
 def close_grasp(fmu: BodyFMU, contacts: GraspContacts, parameters: dict, options: ClosingOptions = ClosingOptions(),
@@ -317,7 +349,7 @@ def _iterative_closing(body: GraspBody, track: FingerPaths, weight: float, mu: f
     while body.time < o.end_time:
         fn = body.fingers(vals, "fn")
         if st.phase == "approach":
-            st.approach(fn, body.time, o)
+            st.approach(fn, body.time, o, track)
         elif st.phase == "advance":
             st.advance(fn, body.time, o)
         vals = body.step(o.step, track.centres(st.s))
@@ -335,7 +367,7 @@ def _iterative_closing(body: GraspBody, track: FingerPaths, weight: float, mu: f
             capacity = holding_capacity(body.fingers(vals, "fn"), normals, mu,
                                         points=body.finger_vectors(vals, "c") - R * normals,
                                         com=body.vector(vals, "com"), at_most=True)
-            if capacity >= goal or st.at_max_depth(o):
+            if capacity >= goal or st.at_max_depth(o, track):
                 return st, vals, body.time
             st.next_increment(capacity, goal, float(np.mean(body.fingers(vals, "delta"))), o, track)
     return st, vals, None

@@ -100,6 +100,7 @@ from ..model.network import Network
 from .body import BodyFMU, on_table
 from .closing import (G, TRACE_OUTPUTS, ClosingResult, FingerPaths, close_grasp, closing_duration, finger_track,
                       closing_parameters)
+from .closing import at_max_depth as closing_at_max_depth
 from .options import ClosingOptions, QuasiStaticOptions
 
 __all__ = ["NewtonFailure", "QuasiStaticResult", "close_quasistatic", "static_residual", "greedy_colouring"]
@@ -808,14 +809,15 @@ class _StaticBody:
 
 # ----------------------------------------------------------------------------- the closing
 
-def _filter_overshoot(s_touch: np.ndarray, o: ClosingOptions, f_crit: float) -> np.ndarray:
+def _filter_overshoot(s_touch: np.ndarray, o: ClosingOptions, f_crit: float,
+                      track: FingerPaths | None = None) -> np.ndarray:
     """The dynamic closing's commanded advances (m) when it sees each finger touch at ``s_touch``
-    (3,) m: its approach (``approach_speed``, then ``touch_speed`` over the last ``slow_zone``, one
-    command per ``step``) drives the fingertip through the critically damped filter (cut-off
-    ``f_crit``, Hz), and the contact is seen after the step in which the filtered tip passes
-    ``s_touch``. The filter is integrated exactly over each held command (matrix exponential):
-    this is the dynamic path's first hold position (about ``s_touch + 2*touch_speed/omega``, 6-7 um
-    at the defaults)."""
+    (3,) m: its approach (``approach_speed``, then ``touch_speed`` over the last ``slow_zone`` before the
+    expected touch, along the contact normal: ``track.penetration``, the advance itself on straight paths;
+    one command per ``step``) drives the fingertip through the critically damped filter (cut-off ``f_crit``, Hz), and
+    the contact is seen after the step in which the filtered tip passes ``s_touch``. The filter is
+    integrated exactly over each held command (matrix exponential), along the path: this is the
+    dynamic path's first hold position (about ``s_touch + 2*touch_speed/omega``, 6-7 um at the defaults)."""
     from scipy.linalg import expm
 
     om = 2 * math.pi * f_crit
@@ -825,12 +827,16 @@ def _filter_overshoot(s_touch: np.ndarray, o: ClosingOptions, f_crit: float) -> 
     s_touch = np.asarray(s_touch, float)
     seen = np.full(len(s_touch), np.nan)
     x = np.zeros((len(s_touch), 2))            # filtered position and velocity per finger
-    s = 0.0                                    # the commands are the same for all fingers until they touch
-    for _ in range(int(10 * (s_touch.max() + o.max_depth) / (o.touch_speed * o.step)) + 1000):
-        s += (o.touch_speed if s >= o.approach_gap - o.slow_zone else o.approach_speed) * o.step
-        x = x @ Ad.T + np.outer(np.ones(len(s_touch)), Bd) * s
+    s = np.zeros(len(s_touch))                 # the commanded advances
+    pen = (lambda v: v) if track is None else track.penetration
+    slow_at = (o.approach_gap if track is None else track.expected_touch) - o.slow_zone
+    fast = max(1, int(math.ceil(s_touch.max() / (o.approach_speed * o.step))))
+    slow = int(10 * (s_touch.max() + o.max_depth) / (o.touch_speed * o.step))
+    for _ in range(fast + slow + 1000):
+        s = np.where(np.isnan(seen), s + np.where(pen(s) >= slow_at, o.touch_speed, o.approach_speed) * o.step, s)
+        x = x @ Ad.T + np.outer(np.ones(len(s_touch)), Bd) * s[:, None]
         hit = np.isnan(seen) & (x[:, 0] >= s_touch)
-        seen[hit] = s
+        seen[hit] = s[hit]
         if not np.isnan(seen).any():
             return seen
     return np.where(np.isnan(seen), s_touch, seen)
@@ -907,7 +913,8 @@ class _QuasiStaticClosing:
         (3,) m and the first touching equilibrium's outputs and Newton iterations."""
         o, b, qs = self.o, self.body, self.qs
         centre = self.track.centre
-        brackets = np.array([b.touching_distance(f, centre, o.approach_gap + o.max_depth) for f in range(FINGERS)])
+        s_max = np.minimum(self.track.length, 10.0 * (o.approach_gap + o.max_depth))  # hand paths are oblique: longer
+        brackets = np.array([b.touching_distance(f, centre, float(s_max[f])) for f in range(FINGERS)])
         s_touch = brackets[:, 1]
         self.s = brackets[:, 0].copy()
         outputs, its = b.solve(self.centres(self.s), 0.0)
@@ -917,7 +924,7 @@ class _QuasiStaticClosing:
             "torque_Nm": float(np.linalg.norm([outputs[out("tNet", None, ax)] for ax in AXES]))}
         if qs.touch_advance is None:
             f_crit = float(self.dyn_params.get("fCrit", b.me.start.get("fCrit", default("fCrit"))))
-            self.s = _filter_overshoot(s_touch, o, f_crit)
+            self.s = _filter_overshoot(s_touch, o, f_crit, self.track)
         else:
             self.s = s_touch + qs.touch_advance
         b.hold_rigid_modes(False)
@@ -937,7 +944,7 @@ class _QuasiStaticClosing:
             tips = np.array([[outputs[out("c", f, ax)] for ax in AXES] for f in range(FINGERS)])
             com = np.array([outputs[out("com", None, ax)] for ax in AXES])
             capacity = holding_capacity(fn, normals, self.mu, points=tips - self.R * normals, com=com, at_most=True)
-            at_max_depth = bool(np.any(self.s - s_touch >= o.max_depth))
+            at_max_depth = closing_at_max_depth(self.track, self.s, s_touch, o)
             self.record("touch" if increments == 0 else "close", outputs, its, capacity=capacity)
             increments += 1
             if capacity >= goal or at_max_depth:
