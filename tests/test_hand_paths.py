@@ -359,9 +359,14 @@ def test_animation_frames_show_the_object_deforming(sphere_scenario_run):
 def test_finger_model_and_paths_in_the_scenario(tmp_path):
     scn = load_scenario(REPO / "scenarios" / "cube.yaml")
     assert scn.hand.finger_model == "breakaway" and scn.simulation.paths == "hand" and scn.outputs.animation is False
+    assert scn.hand.closing_clutch == "torque"
+    assert load_scenario(REPO / "scenarios" / "cylinder.yaml").simulation.paths == "hand"
     text = (REPO / "scenarios" / "sphere.yaml").read_text()
     (tmp_path / "old.yaml").write_text(text + "hand: {coupled: false}\n")
     assert load_scenario(tmp_path / "old.yaml").hand.finger_model == "independent"
+    (tmp_path / "clutch.yaml").write_text(text + "hand: {closing_clutch: slipping}\n")
+    with pytest.raises(InputError, match=r"clutch\.yaml.*hand\.closing_clutch"):
+        load_scenario(tmp_path / "clutch.yaml")
     (tmp_path / "bad.yaml").write_text(text + "hand: {coupled: true, finger_model: breakaway}\n")
     with pytest.raises(InputError, match=r"bad\.yaml.*hand.*contradicts"):
         load_scenario(tmp_path / "bad.yaml")

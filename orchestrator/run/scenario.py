@@ -290,7 +290,8 @@ class Hand(_Strict):
     mount: Literal["flange"] = Field("flange", description="hand base bolted on the arm flange (FLANGE_T_HAND "
                                      "identity in orchestrator/kinematics/arm.py; no other mount is modelled)")
     finger_model: Literal["breakaway", "coupled", "independent"] = Field(
-        "breakaway", description="the fingers of the pregrasp and the closing: breakaway (default; the motor drives "
+        "breakaway", description="the fingers of the pregrasp (and of the closing with closing_clutch: pregrasp): "
+        "breakaway (default; the motor drives "
         "inner and outer 1:3 until the TorqueSwitch breaks away, then the outer alone: the coupled solution is "
         "preferred and the fingers that rely on a breakaway are reported), coupled (outer = inner/3 only; misses the "
         "2 deg tolerance on the paper's objects) or independent (inner and outer solved separately, not a motor state)")
@@ -385,9 +386,10 @@ class Simulation(_Strict):
     end_time: Sec = Q("s", _CO.end_time, "dynamic path: give up the closing (no equilibrium) after this pseudo-time",
                       gt=0, le=100)
     paths: Literal["hand", "straight"] = Field("hand", description="fingertip paths: hand (default; the three motors "
-                                               "close the fingers from the pregrasp through the TorqueSwitch model, "
+                                               "close the fingers through the TorqueSwitch model, hand.closing_clutch; "
                                                "the increments are motor counts, the tips move obliquely to the "
-                                               "contact normals) or straight (lines along the inward contact normals)")
+                                               "contact normals, a finger whose motor stalls stops there) or straight "
+                                               "(lines along the inward contact normals)")
     force_cap: Newton = Q("N", _CO.force_cap, "per finger: the closing speed falls to zero at this force", gt=0, le=1000)
     safety: float = Q("1", _CO.safety, "closing ends at the first equilibrium whose holding capacity is >= safety x weight", ge=1, le=100)
     max_depth: mm = Q("mm", _CO.max_depth * 1e3, "largest advance of a finger past its touching point", gt=0, le=50)
