@@ -334,6 +334,14 @@ def test_threshold_torques_are_the_virtual_work_about_the_inner_joint(sphere_sce
         assert row["tau_inner_Nm"] > 0 and not row["clutch_slips"]  # 0.2 N is far below the 0.5 N m breakaway
         assert row["lever_inner_mm"] == pytest.approx(abs(row["tau_inner_Nm"]) / row["force_norm_N"] * 1e3)
     assert s["pregrasp"]["breakaway"] == list(g.details["breakaway"]) and any(s["pregrasp"]["breakaway"])
+    # the closing says how its hand paths ran: the clutch, how far each goes and how far its reference is from
+    # the planned tip centre (the sphere's broken-away finger 3 touches about 4 mm off; no clutch slips)
+    c = s["closing"]
+    assert c["hand_path_clutch"] == "torque" and c["hand_path_depth_mm"] == pytest.approx([20.0] * 3)
+    broken = [f for k, f in enumerate(g.assignment) if g.details["breakaway"][k]]
+    assert all(c["hand_path_miss_mm"][f] > 1.0 for f in broken)
+    assert all(c["hand_path_miss_mm"][f] < 1.0 for f in range(3) if f not in broken)
+    assert not any("clutch" in w for w in s["warnings"])
 
 
 def test_animation_frames_show_the_object_deforming(sphere_scenario_run):
