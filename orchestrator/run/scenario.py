@@ -294,12 +294,19 @@ class Hand(_Strict):
     mount: Literal["flange"] = Field("flange", description="hand base bolted on the arm flange (FLANGE_T_HAND "
                                      "identity in orchestrator/kinematics/arm.py; no other mount is modelled)")
     finger_model: Literal["breakaway", "coupled", "independent"] = Field(
-        "breakaway", description="the fingers of the pregrasp and the closing: breakaway (default; the motor drives "
+        "breakaway", description="the fingers of the pregrasp (and of the closing with closing_clutch: pregrasp): "
+        "breakaway (default; the motor drives "
         "inner and outer 1:3 until the TorqueSwitch breaks away, then the outer alone: the coupled solution is "
         "preferred and the fingers that rely on a breakaway are reported), coupled (outer = inner/3 only; misses the "
         "2 deg tolerance on the paper's objects) or independent (inner and outer solved separately, not a motor state)")
     coupled: Optional[bool] = Field(None, description="older form of finger_model: true = coupled, false = "
                                     "independent; must agree with finger_model when both are given")
+    closing_clutch: Literal["torque", "pregrasp"] = Field(
+        "torque", description="the TorqueSwitch in the closing along hand paths: torque (default; it slips only "
+        "under its breakaway torque, so from the open hand every motor closes its finger 1:3 and a finger whose "
+        "pregrasp relies on a breakaway touches a few mm from its contact; the clutch torque at the thresholds "
+        "is checked) or pregrasp (the fingers keep the pregrasp's breakaway state: a broken-away finger closes "
+        "with its outer joint alone, 45-80 deg off its contact normal on the paper grasps)")
 
     @model_validator(mode="before")
     @classmethod
@@ -409,9 +416,10 @@ class Simulation(_Strict):
     end_time: Sec = Q("s", _CO.end_time, "dynamic path: give up the closing (no equilibrium) after this pseudo-time",
                       gt=0, le=100)
     paths: Literal["hand", "straight"] = Field("hand", description="fingertip paths: hand (default; the three motors "
-                                               "close the fingers from the pregrasp through the TorqueSwitch model, "
+                                               "close the fingers through the TorqueSwitch model, hand.closing_clutch; "
                                                "the increments are motor counts, the tips move obliquely to the "
-                                               "contact normals) or straight (lines along the inward contact normals)")
+                                               "contact normals, a finger whose motor stalls stops there) or straight "
+                                               "(lines along the inward contact normals)")
     force_cap: Newton = Q("N", _CO.force_cap, "per finger: the closing speed falls to zero at this force", gt=0, le=1000)
     safety: float = Q("1", _CO.safety, "closing ends at the first equilibrium whose holding capacity is >= safety x weight", ge=1, le=100)
     max_depth: mm = Q("mm", _CO.max_depth * 1e3, "largest advance of a finger past its touching point", gt=0, le=50)

@@ -109,15 +109,71 @@ def contact_candidates(nodes: np.ndarray, faces: np.ndarray, paths: list[np.ndar
         facing = np.stack([portable.dot3(unit, n[f]) for f in range(len(n))], axis=1) >= FACING_MIN  # (F, fingers)
     out = []
     for f, path in enumerate(paths):
-        chosen = []
-        for t, face in enumerate(faces):
-            if facing is not None and not facing[t, f]:
-                continue
-            tri = nodes[face]
-            if min(point_triangle_distance(p, tri) for p in path) <= R + margin:
-                chosen.append(t)
-        out.append(tuple(chosen))
+        near = facets_near(nodes, faces, path, R + margin)
+        out.append(tuple(sorted(t for t in near if facing is None or facing[t, f])))
     return tuple(out)
+
+
+def facets_near(nodes: np.ndarray, faces: np.ndarray, path: np.ndarray, reach: float) -> set[int]:
+    """The surface facets (rows of faces (F, 3)) within ``reach`` (m) of any point of ``path`` (P, 3): a
+    bounding-sphere prefilter, then the exact point-triangle distance."""
+    path = np.asarray(path, float).reshape(-1, 3)
+    tri = nodes[np.asarray(faces)]
+    centre = tri.mean(axis=1)
+    radius = np.linalg.norm(tri - centre[:, None], axis=2).max(axis=1)
+    d = np.linalg.norm(path[:, None, :] - centre[None], axis=2)          # (P, F)
+    near = set()
+    for t in np.flatnonzero((d - radius[None]).min(axis=0) <= reach):
+        close = path[d[:, t] - radius[t] <= reach]
+        if min(point_triangle_distance(q, tri[t]) for q in close) <= reach:
+            near.add(int(t))
+    return near
+
+
+def uncovered_facets(fmu: "BodyFMU", mesh, paths, R: float, margin: float = 1e-3) -> list[tuple[int, ...]]:
+    """Per finger, the surface facets a fingertip of radius ``R`` (m) following ``paths[f]`` (P, 3) (tip
+    centres, object frame, m) comes within ``margin`` of, and that are not among the body FMU's contact
+    candidates: the contact model of that FMU does not see them (empty tuples: the FMU covers the paths)."""
+    nodes, _shift = on_table(np.asarray(mesh.nodes, float))
+    faces = np.asarray(mesh.surface_faces)
+    up = np.array([0.0, 0.0, fmu.z_shift])
+    return [tuple(sorted(facets_near(nodes, faces, np.asarray(path, float) + up, R + margin) - set(fmu.candidates[f])))
+            for f, path in enumerate(paths)]
+
+
+def first_touch(mesh, path: np.ndarray, R: float) -> int | None:
+    """Index of the first point of ``path`` (P, 3) (fingertip centres, object frame, m) where a tip of
+    radius ``R`` meets the undeformed surface of ``mesh`` (None: never)."""
+    nodes = np.asarray(mesh.nodes, float)
+    faces = np.asarray(mesh.surface_faces)
+    for i, q in enumerate(np.asarray(path, float)):
+        if facets_near(nodes, faces, q, R):
+            return i
+    return None
+
+
+def hand_touches(mesh, paths: np.ndarray, R: float, planned: GraspContacts) -> GraspContacts:
+    """Where fingertips of radius ``R`` (m) moving along ``paths`` (T, 3, 3) (tip centres per FMU finger,
+    object frame, m) first meet the undeformed surface of ``mesh``: the contact point (the surface point
+    nearest the tip centre there, trimesh.triangles.closest_point) and the outward normal (from it to the
+    tip centre), per finger; a finger that never touches keeps its ``planned`` contact. On hand paths
+    these are the contacts the closing's thresholds belong to: the fingers do not pass through the
+    planned ones (a 1:3 closing of a finger planned on a breakaway touches 4-7 mm from it)."""
+    from trimesh.triangles import closest_point
+
+    tri = np.asarray(mesh.nodes, float)[np.asarray(mesh.surface_faces)]
+    points, normals = np.array(planned.points, float), np.array(planned.normals, float)
+    for f in range(3):
+        i = first_touch(mesh, paths[:, f], R)
+        if i is None:
+            continue
+        q = np.asarray(paths[i, f], float)
+        near = closest_point(tri, np.repeat(q[None], len(tri), axis=0))
+        d = np.sqrt(((near - q) ** 2).sum(axis=1))
+        p = near[int(np.argmin(d))]
+        if d.min() > 1e-9:
+            points[f], normals[f] = p, (q - p) / d.min()
+    return GraspContacts(points, normals)
 
 
 def finger_order(reference: GraspContacts, contacts: GraspContacts) -> tuple[int, int, int]:
@@ -167,26 +223,40 @@ def _grasps(contacts) -> list[GraspContacts]:
 
 def body_spec(mesh, contacts, *, R: float, gap: float, max_depth: float, law: Law = NeoHookean(),
               margin: float = CANDIDATE_MARGIN, table_band: float = TABLE_BAND,
-              name: str = "GraspBody") -> tuple[modelgen.GraspBodySpec, float]:
+              name: str = "GraspBody", paths=None) -> tuple[modelgen.GraspBodySpec, float]:
     """What the body model of ``mesh`` for ``contacts`` is generated from, and the object frame's
     shift onto the table (m). ``law`` gives the body law's structure (its parameter values are
     the FMU's defaults). BodyMeshError when a tetrahedron has no positive volume.
 
+    The contact candidates are the facets within R + ``margin`` of the straight paths along the
+    inward normals that face the finger (:func:`contact_candidates`), and of ``paths[f]`` (P, 3)
+    (other fingertip-centre paths, object frame: the hand's, when they leave that region; facing the
+    finger too) when given.
+
     ``contacts``: one grasp (GraspContacts), or a sequence of grasps that share one body (the
     candidates of a ranking, each in its FMU finger order, :func:`finger_order`): finger f's facet
-    candidates are then the union over the grasps of the facets near their finger-f paths, the
-    fingertips' default starts are the first grasp's (they are FMU parameters: every closing sets
-    its own) and the model carries the far-side guard (modelgen.GraspBodySpec.far_side_guard). One
-    grasp, or a sequence of one, gives exactly the single-grasp body."""
+    candidates are then the union over the grasps of the facets near their finger-f paths (``paths``
+    then holds one per-finger sequence, or None, per grasp), the fingertips' default starts are the
+    first grasp's (they are FMU parameters: every closing sets its own) and the model carries the
+    far-side guard (modelgen.GraspBodySpec.far_side_guard). One grasp, or a sequence of one, gives
+    exactly the single-grasp body."""
     grasps = _grasps(contacts)
     if not grasps:
         raise ValueError("body_spec needs at least one grasp")
+    extra = [paths] if isinstance(contacts, GraspContacts) else list(paths if paths is not None else [None] * len(grasps))
     nodes, shift = on_table(np.asarray(mesh.nodes))
     faces = np.asarray(mesh.surface_faces)
-    moved = [GraspContacts(g.points + np.array([0, 0, shift]), g.normals) for g in grasps]
-    per_grasp = [contact_candidates(nodes, faces, straight_paths(m, R, gap, max_depth), R, margin, m.normals)
-                 for m in moved]
-    cands = tuple(tuple(sorted(set().union(*(c[f] for c in per_grasp)))) for f in range(3))
+    up = np.array([0.0, 0.0, shift])
+    moved = [GraspContacts(g.points + up, g.normals) for g in grasps]
+    cands = [set() for _ in range(3)]
+    for m, more in zip(moved, extra):
+        for f, c in enumerate(contact_candidates(nodes, faces, straight_paths(m, R, gap, max_depth), R, margin, m.normals)):
+            cands[f] |= set(c)
+        if more is not None:
+            shifted = [np.asarray(p, float) + up for p in more]
+            for f, c in enumerate(contact_candidates(nodes, faces, shifted, R, margin, m.normals)):
+                cands[f] |= set(c)
+    cands = tuple(tuple(sorted(c)) for c in cands)
     table = tuple(int(i) for i in np.flatnonzero(nodes[:, 2] < table_band))
     starts = tuple(tuple(float(x) for x in moved[0].points[f] + (R + gap) * moved[0].normals[f]) for f in range(3))
     tets = np.asarray(mesh.tets)
@@ -202,9 +272,10 @@ def body_spec(mesh, contacts, *, R: float, gap: float, max_depth: float, law: La
 
 def body_fmu(mesh, contacts, *, R: float = 0.01, options: ClosingOptions = ClosingOptions(),
              law: Law = NeoHookean(), out: Path | None = None, cache_dir: Path | None = None,
-             opt: str = DEFAULT_OPT) -> BodyFMU:
+             opt: str = DEFAULT_OPT, paths=None) -> BodyFMU:
     """Generate and build (or reuse) the grasp-body FMU for ``mesh`` and ``contacts`` (one grasp, or a
-    sequence of grasps sharing one body: :func:`body_spec`).
+    sequence of grasps sharing one body; ``paths``: other fingertip-centre paths whose facets are
+    contact candidates too: :func:`body_spec`).
 
     Reused as they are: a committed FMU in ``fmus/`` built from the same Modelica text, or a valid
     cached build (``cache_dir``, default ``<cache>/fmus``). Cache key: the generated Modelica text
@@ -212,7 +283,8 @@ def body_fmu(mesh, contacts, *, R: float = 0.01, options: ClosingOptions = Closi
     versions and flags. The body law's structure (its type and exponents) is part of the text; its
     parameter values (E, nu, ...) and the numerics are FMU parameters, so changing them needs no rebuild.
     """
-    spec, shift = body_spec(mesh, contacts, R=R, gap=options.approach_gap, max_depth=options.max_depth, law=law)
+    spec, shift = body_spec(mesh, contacts, R=R, gap=options.approach_gap, max_depth=options.max_depth, law=law,
+                            paths=paths)
     modelica = body_modelica(spec)
     digest = hashlib.sha256(modelica.encode()).hexdigest()
     vol = spec.network.node_volume

@@ -78,7 +78,7 @@ from ...grasp.liftable import GraspContacts
 from ...fmu.cosim import FMUModel
 from ...model.interface import out
 from ..body import BodyFMU, GraspBody, per_axis, per_finger, per_finger_axis
-from ..closing import G
+from ..closing import G, finger_track
 from ..options import QUINTIC_PEAK, CarryPath, DesignSpec, DriveModel, ExecutionOptions, SensorModel
 from .design import PLANNING_DEFAULTS, ControllerDesign, design_controller
 
@@ -116,9 +116,14 @@ def _path_offset(t: float, segs: list[tuple[float, float, np.ndarray, np.ndarray
 
 def execute(fmu: BodyFMU, contacts: GraspContacts, thresholds, planning: dict | None = None, plant: dict | None = None, *,
             design: ControllerDesign | None = None, drive: DriveModel = DriveModel(), sensor: SensorModel = SensorModel(),
-            spec: DesignSpec = DesignSpec(), path: CarryPath = CarryPath(), options: ExecutionOptions = ExecutionOptions()
-            ) -> ExecutionResult:
+            spec: DesignSpec = DesignSpec(), path: CarryPath = CarryPath(), options: ExecutionOptions = ExecutionOptions(),
+            paths=None) -> ExecutionResult:
     """Emulate the execution of a plan (module doc).
+
+    ``paths``: the fingertip paths the closing took (None: straight lines along the inward normals;
+    :class:`~orchestrator.sim.closing.HandPaths`: the motors' paths): the force controllers command
+    each finger's advance along its inward contact normal, and the tip follows the same path as in the
+    closing to that advance, so the execution presses where and how the thresholds were found.
 
     ``thresholds`` (3,) N: the planned per-finger forces (e.g. ``close_grasp(...).thresholds``);
     ``planning``: the material the plan and the controller were made with (FMU parameter names, SI;
@@ -130,7 +135,7 @@ def execute(fmu: BodyFMU, contacts: GraspContacts, thresholds, planning: dict | 
     plant = {**planning, **(plant or {})}
     thresholds = np.asarray(thresholds, float)
     design = design or design_controller(thresholds, planning, drive, sensor, spec)
-    run = _Emulation(fmu, contacts, thresholds, plant, design, path, options)
+    run = _Emulation(fmu, contacts, thresholds, plant, design, path, options, paths)
     trace = run.simulate()
     return _evaluate(run, trace)
 
@@ -140,12 +145,16 @@ class _Emulation:
     carry, release), the force controllers at their rate, the finger drives and the sensor."""
 
     def __init__(self, fmu: BodyFMU, contacts: GraspContacts, thresholds: np.ndarray, plant: dict,
-                 design: ControllerDesign, path: CarryPath, o: ExecutionOptions):
+                 design: ControllerDesign, path: CarryPath, o: ExecutionOptions, paths=None):
         self.fmu, self.thresholds, self.plant, self.design, self.path, self.o = fmu, thresholds, plant, design, path, o
         self.drive, self.sensor = design.drive, design.sensor
         R = float(plant["R"])
-        self.normals = np.asarray(contacts.normals, float)
-        self.starts = contacts.points + np.array([0.0, 0.0, fmu.z_shift]) + (R + o.approach_gap) * self.normals
+        # the closing's fingertip paths (table frame), the controlled coordinate is the advance along the
+        # inward normal (FingerPaths.centre_at_penetration); the approach ends where each tip is expected
+        # to meet the surface (the gap on straight paths)
+        self.track = finger_track(contacts, fmu, R, o.approach_gap, paths)
+        self.starts = self.track.starts
+        self.touch = np.asarray(self.track.expected_touch, float)
         self.n_ctrl = max(1, int(round(1.0 / (design.rate * o.step))))
         self.Ts = self.n_ctrl * o.step
         self.a_drive = math.exp(-o.step / self.drive.drive_tau)
@@ -164,7 +173,7 @@ class _Emulation:
         self.z_table = 0.0
         self.slip = np.zeros(3)
         self.settle_err = None
-        self.max_u = o.approach_gap + o.max_advance
+        self.max_u = float(self.touch.max()) + o.max_advance
         self.rows: list = []
 
     def simulate(self) -> pd.DataFrame:
@@ -192,7 +201,7 @@ class _Emulation:
                     self._control(t)
                 self.s = self.a_drive * self.s + (1 - self.a_drive) * self.u if self.phase != "approach" else self.u.copy()
                 off = _path_offset(t, self.segs) if self.segs else np.zeros(3)
-                centres = [self.starts[f] - self.s[f] * self.normals[f] + off for f in range(3)]
+                centres = [self.track.centre_at_penetration(f, self.s[f]) + off for f in range(3)]
                 vals = body.step(o.step, centres, self.z_table)
                 step += 1
                 if self.phase == "carry" and body.time <= self.t_place + 1e-12:
@@ -209,7 +218,7 @@ class _Emulation:
         """Phase logic before the step at time t; False when the run is over."""
         o, path = self.o, self.path
         if self.phase == "approach":
-            self.u = np.full(3, o.approach_gap * _smoothstep(t / o.approach_time))
+            self.u = self.touch * _smoothstep(t / o.approach_time)
             if t >= o.approach_time:
                 self.phase, self.t_force = "force", t
         elif self.phase == "force":

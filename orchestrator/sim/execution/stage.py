@@ -87,13 +87,15 @@ def run_execution(fmu: BodyFMU, contacts: GraspContacts, thresholds, planning: d
                   plant_factors: dict | None = None, scale: float = 1.0, robustness_cases: bool | dict = False,
                   margin_scales=None, margin_cases: dict | None = None, drive: DriveModel = DriveModel(),
                   sensor: SensorModel = SensorModel(), spec: DesignSpec = DesignSpec(), path: CarryPath = CarryPath(),
-                  options: ExecutionOptions = ExecutionOptions(), progress=None) -> ExecutionRun:
+                  options: ExecutionOptions = ExecutionOptions(), paths=None, progress=None) -> ExecutionRun:
     """Everything of an ``execution`` stage in one call (the scenario pipeline's): design the controller
     for the thresholds x ``scale`` on the planning model, execute against the plant (planning material x
     ``plant_factors``, keys E, mu, rho), optionally the robustness table (``True``: E, mu, mass +-20 %;
     or a dict of cases as :data:`PERTURBATIONS`) and the threshold-margin search over
     ``margin_scales`` (cases ``margin_cases``, default :data:`WORST_CASES`). Writes the outputs into
-    ``directory`` when given. ``progress(stage)`` is called before each part."""
+    ``directory`` when given. ``paths``: the closing's fingertip paths (None: straight; HandPaths: the
+    fingers follow the motors' paths, :func:`~orchestrator.sim.execution.emulator.execute`).
+    ``progress(stage)`` is called before each part."""
     import time
 
     say = progress or (lambda stage: None)
@@ -104,7 +106,7 @@ def run_execution(fmu: BodyFMU, contacts: GraspContacts, thresholds, planning: d
     timings = {}
     t0 = time.perf_counter()
     design = design_controller(th, planning, drive, sensor, spec)
-    kw = dict(drive=drive, sensor=sensor, spec=spec, path=path, options=options)
+    kw = dict(drive=drive, sensor=sensor, spec=spec, path=path, options=options, paths=paths)
     res = execute(fmu, contacts, th, planning, perturbed(planning, factors), design=design, **kw)
     timings["execution"] = round(time.perf_counter() - t0, 3)
     run = ExecutionRun(res, design, {"E": 1.0, "mu": 1.0, "rho": 1.0, **factors}, float(scale), options, timings=timings)
