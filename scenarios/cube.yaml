@@ -13,6 +13,12 @@ material:
   E: 4.928 MPa
   nu: 0.39
   mu: 0.5
+# The closing's TorqueSwitch: the paper grasp relies on a breakaway of hand fingers 1 and 3, and with
+# the physical clutch (hand.closing_clutch: torque, the default) they close 1:3 from the open hand and
+# touch 5 mm from their contacts, two fingers sliding at the friction limit: that grasp holds (lift
+# check), but in the execution below the third finger's force falls 29 % as the weight comes on,
+# out of the 25 % carry band (README, "Hand paths"). This scenario keeps the pregrasp's breakaway state.
+hand: {closing_clutch: pregrasp}
 # Emulated execution (orchestrator.execution, README "Execution in simulation"): fingers to the
 # contacts by position control, PI force control to the closing's thresholds against the body FMU
 # (the plant), lift 200 mm, carry 300 mm, set down; about 15 s more. The robustness table (E, mu

@@ -28,10 +28,13 @@ PAPER = ("sphere", "cube", "cylinder")
 
 @pytest.fixture(scope="module")
 def planned():
-    """Per paper object: (run options, object, synthesis, pregrasp) of the bundled scenario (defaults)."""
+    """Per paper object: (run options, object, synthesis, pregrasp) of the bundled scenario with the default
+    clutch (cube.yaml keeps the pregrasp's breakaway state for its execution: README "Hand paths")."""
     out = {}
     for name in PAPER:
-        run = P._options(load_scenario(REPO / "scenarios" / f"{name}.yaml"))
+        scn = load_scenario(REPO / "scenarios" / f"{name}.yaml")
+        scn = scn.model_copy(update={"hand": scn.hand.model_copy(update={"closing_clutch": "torque"})})
+        run = P._options(scn)
         obj = P.prepare_object(run)
         syn = P.synthesize_grasp(run, obj)
         out[name] = (run, obj, syn, P.plan_hand(run, obj, syn))
@@ -399,8 +402,9 @@ def test_animation_frames_show_the_object_deforming(sphere_scenario_run):
 def test_finger_model_and_paths_in_the_scenario(tmp_path):
     scn = load_scenario(REPO / "scenarios" / "cube.yaml")
     assert scn.hand.finger_model == "breakaway" and scn.simulation.paths == "hand" and scn.outputs.animation is False
-    assert scn.hand.closing_clutch == "torque"
-    assert load_scenario(REPO / "scenarios" / "cylinder.yaml").simulation.paths == "hand"
+    assert scn.hand.closing_clutch == "pregrasp"  # the cube keeps the pregrasp's breakaway state (its comment)
+    cyl = load_scenario(REPO / "scenarios" / "cylinder.yaml")
+    assert cyl.simulation.paths == "hand" and cyl.hand.closing_clutch == "torque"  # the default
     text = (REPO / "scenarios" / "sphere.yaml").read_text()
     (tmp_path / "old.yaml").write_text(text + "hand: {coupled: false}\n")
     assert load_scenario(tmp_path / "old.yaml").hand.finger_model == "independent"

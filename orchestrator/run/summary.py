@@ -42,6 +42,15 @@ def _finite(v):
     return v if math.isfinite(v) else None
 
 
+def lift_force_change(r) -> list[float] | None:
+    """(3,) the normal forces of the closing's last lift-check state over the thresholds, less 1 (None:
+    no equilibrium or no lift state in the trace)."""
+    if not r.equilibrium or "phase" not in r.trace or not (r.trace.phase == "lift").any():
+        return None
+    last = r.trace[r.trace.phase == "lift"].iloc[-1]
+    return [float(last[f"fn{f}"] / r.thresholds[f] - 1.0) for f in range(3)]
+
+
 def threshold_report(clo, grasp) -> list[dict]:
     """Per hand finger at the threshold state: the threshold force, the motor counts q_Mk (from the motor
     paths on hand paths; else from the tip's joints through the TorqueSwitch model) and the strain-gauge
@@ -187,6 +196,9 @@ def build_summary(run: RunOptions, obj, syn, grasp, plan, clo, timings, status, 
             "order": "thresholds_N[f] is synthesis contact f (FMU finger f); thresholds_by_hand_finger_N[k] and "
                      "thresholds_hand[k] are hand finger k+1 (pregrasp.assignment)",
         }
+        # the lift check's last state against the thresholds, per synthesis contact: how the normal forces
+        # redistribute when the weight comes onto the fingers (fingertips held; None: no lift state)
+        s["closing"]["lift_force_change_rel"] = lift_force_change(r)
         if grasp is not None and r.equilibrium:
             s["closing"]["thresholds_hand"] = threshold_report(clo, grasp)
         s["stable"] = bool(r.stable)
@@ -204,6 +216,14 @@ def build_summary(run: RunOptions, obj, syn, grasp, plan, clo, timings, status, 
                 warnings.append(f"hand finger {row['hand_finger']}'s clutch torque at the thresholds "
                                 f"({row['clutch_torque_Nm']:.3f} N m) passes the breakaway torque: the TorqueSwitch "
                                 "would slip, which the closing along hand paths (clutch engaged) does not model")
+    change = s.get("closing", {}).get("lift_force_change_rel")
+    if change is not None and scn.execution is not None:
+        band = scn.execution.success.carry_band
+        f = int(np.argmax(np.abs(change)))
+        if abs(change[f]) > band:
+            warnings.append(f"in the lift check finger {f + 1}'s normal force changes {change[f] * 100:+.1f} % from its "
+                            f"threshold as the weight comes onto the fingers (fingertips held), beyond the execution's "
+                            f"carry band of {band * 100:g} %: the force control must make that up during the carry")
     if plan is not None and not plan.collision.ok:
         warnings.append(f"approach collision check: {plan.collision.reason}")
     if grasp is not None and grasp.details.get("finger_model") == "independent" and max(abs(v) for v in s["pregrasp"]["coupling_offset_deg"]) > 2:
