@@ -10,6 +10,7 @@ from pathlib import Path
 import numpy as np
 
 from ..fmu.build import file_sha256
+from ..model.interface import out
 from .resolve import RunOptions
 
 
@@ -48,7 +49,7 @@ def lift_force_change(r) -> list[float] | None:
     if not r.equilibrium or "phase" not in r.trace or not (r.trace.phase == "lift").any():
         return None
     last = r.trace[r.trace.phase == "lift"].iloc[-1]
-    return [float(last[f"fn{f}"] / r.thresholds[f] - 1.0) for f in range(3)]
+    return [float(last[out("fn", f)] / r.thresholds[f] - 1.0) for f in range(3)]
 
 
 def threshold_report(clo, grasp) -> list[dict]:
