@@ -2,8 +2,8 @@
 # 30 deg about z on the table. As meshed it rests on a single lowest node, 22.8 mm from below its
 # centre of mass: the run first turns it onto its resting pose (object.settle, the default: it tips
 # 0.29 deg onto its second lobe, as a real one settles before the robot sees it), then plans and
-# closes on that. Its body FMU is built on the first run (4-9 min) and cached under .cache/fmus/; the
-# quasi-static closing then takes about 1 s (thresholds 0.280 / 0.355 / 0.132 N, held in the lift check).
+# closes on that. Its body FMU is committed (fmus/GraspBodyPeanut.fmu; a build takes 4-10 min where the
+# generated text differs); the quasi-static closing takes about 1 s (thresholds 0.280 / 0.355 / 0.132 N, held in the lift check).
 name: peanut
 description: non-primitive shape from an STL file, paper foam
 object:

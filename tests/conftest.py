@@ -97,8 +97,9 @@ def sphere_scenario_run(tmp_path_factory):
 def peanut_run(tmp_path_factory):
     """The bundled peanut scenario (a rounded user mesh that the run first turns onto its resting pose;
     straight paths, the quasi-static closing) run end to end into a temporary folder: the RunReport
-    (stages: object, synthesis, closing with its body FMU). The body is built on the first run (4-8
-    min of CPU, then cached under .cache/fmus/); the closing takes seconds."""
+    (stages: object, synthesis, closing with its body FMU). The body is the committed
+    fmus/GraspBodyPeanut.fmu (orchestrator/run/committed.py; else a build of 4-10 min into the cache);
+    the closing takes seconds."""
     from orchestrator.run.pipeline import run_scenario
     from orchestrator.run.scenario import load_scenario
 

@@ -3,6 +3,8 @@
 Each closing takes about half a minute of wall time; runs are shared through module fixtures.
 """
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 
@@ -12,6 +14,7 @@ from orchestrator.sim.body import body_fmu
 from orchestrator.grasp.liftable import paper_grasp
 
 OPTIONS = ClosingOptions(end_time=5.0)
+REPO = Path(__file__).resolve().parent.parent
 
 
 @pytest.fixture(scope="module")
@@ -31,6 +34,25 @@ def test_committed_fmu_is_reused_without_a_build(cube):
     _mesh, _contacts, fmu = cube
     assert fmu.cached and fmu.codegen_s == 0 and fmu.compile_s == 0
     assert fmu.path.parent.name == "fmus"
+
+
+@pytest.mark.parametrize("name", ["GraspBodyPeanut", "GraspBodyCylinderRanked"])
+def test_committed_scenario_bodies_match_their_scenarios(name):
+    """fmus/<name>.fmu (orchestrator/run/committed.py) was built from the Modelica text that its bundled
+    scenario's run generates now, so the run finds it (no build) and reads its candidates."""
+    import hashlib
+
+    from orchestrator.fmu.build import build_info
+    from orchestrator.run.committed import scenario_body_inputs
+    from orchestrator.sim.body import body_modelica, body_spec
+
+    run, mesh, contacts = scenario_body_inputs(name)
+    spec, _shift = body_spec(mesh, contacts, R=run.fingertip_radius, gap=run.closing.approach_gap,
+                             max_depth=run.closing.max_depth, law=run.law)
+    committed = REPO / "fmus" / f"{name}.fmu"
+    assert build_info(committed)["source_sha256"] == hashlib.sha256(body_modelica(spec).encode()).hexdigest()
+    fmu = body_fmu(mesh, contacts, R=run.fingertip_radius, options=run.closing, law=run.law)
+    assert fmu.path == committed and fmu.cached and fmu.candidates == spec.contact_facets
 
 
 def test_equilibrium_balances_fingers_table_and_gravity(cube, nominal):

@@ -27,6 +27,9 @@ from orchestrator.sim.closing import G
 
 REPO = Path(__file__).resolve().parent.parent
 K = 8
+#: the bundled ranked cylinder: cylinder.yaml with min_holding 0, rank_by closing, K candidates (its
+#: shared body is committed, fmus/GraspBodyCylinderRanked.fmu)
+RANKED = REPO / "scenarios" / "cylinder_ranked.yaml"
 
 
 def cylinder_doc(**synthesis) -> dict:
@@ -53,7 +56,7 @@ def ranked_cylinder(tmp_path_factory):
     folder: (RunReport, FMU files the run added to the build cache)."""
     from orchestrator.run.pipeline import run_scenario
 
-    scn = validate(cylinder_doc(rank_by="closing", candidates=K), source=str(REPO / "scenarios" / "cylinder.yaml"))
+    scn = load_scenario(RANKED)
     before = _cache_fmus()
     report = run_scenario(scn, tmp_path_factory.mktemp("ranked"))
     return report, _cache_fmus() - before
@@ -74,7 +77,14 @@ def brute_force(ranked_cylinder):
 def _run_options():
     from orchestrator.run.resolve import resolve
 
-    return resolve(validate(cylinder_doc(rank_by="closing", candidates=K), source="cylinder.yaml"))
+    return resolve(load_scenario(RANKED))
+
+
+def test_the_bundled_ranked_scenario_is_the_issue_case():
+    """scenarios/cylinder_ranked.yaml is cylinder.yaml with min_holding 0, ranked by the closing of K
+    candidates: the case of the slow tests below."""
+    a, b = load_scenario(RANKED), validate(cylinder_doc(rank_by="closing", candidates=K), source="cylinder.yaml")
+    assert a.model_dump(exclude={"name", "description", "source"}) == b.model_dump(exclude={"name", "description", "source"})
 
 
 # ------------------------------------------------------------------------------------------- schema

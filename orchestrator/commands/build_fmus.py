@@ -14,7 +14,8 @@ def add_arguments(parser) -> None:
     parser.add_argument("--opt", default=DEFAULT_OPT, choices=OPT_CHOICES, help=f"gcc flags (default: {DEFAULT_OPT})")
     parser.add_argument("--check", action="store_true", help="only report whether fmus/ is stale against modelica/")
     parser.add_argument("--paper-bodies", action="store_true",
-                        help="also build the grasp bodies of the paper's sphere, cube and cylinder (about 1-2 min each)")
+                        help="also build the grasp bodies of the paper's sphere, cube and cylinder (5-15 min each at -O2) and the "
+                        "bodies of scenarios/peanut.yaml and cylinder_ranked.yaml (15-30 min, 9 GB)")
 
 
 def run(args) -> int:
@@ -48,4 +49,11 @@ def run(args) -> int:
             print(f"building the grasp body of the paper's {name} ...", flush=True)
             b = build_paper_body(name, args.out)
             print(f"  {b.path.name}: codegen {b.codegen_s:.1f} s, gcc {b.compile_s:.1f} s{' (up to date)' if b.cached else ''}")
+        from ..run.committed import SCENARIO_BODIES, build_scenario_body
+
+        for name, scenario in SCENARIO_BODIES.items():
+            print(f"building the grasp body of scenarios/{scenario} ...", flush=True)
+            b = build_scenario_body(name, args.out)
+            print(f"  {b.path.name}: {b.grasps} grasp(s), codegen {b.codegen_s:.1f} s, gcc {b.compile_s:.1f} s"
+                  f"{' (up to date)' if b.cached else ''}")
     return 0
