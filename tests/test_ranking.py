@@ -27,16 +27,18 @@ from orchestrator.sim.closing import G
 
 REPO = Path(__file__).resolve().parent.parent
 K = 8
-#: the bundled ranked cylinder: cylinder.yaml with min_holding 0, rank_by closing, K candidates (its
-#: shared body is committed, fmus/GraspBodyCylinderRanked.fmu)
+#: the bundled ranked cylinder: cylinder.yaml with min_holding 0 on straight paths, rank_by closing, K
+#: candidates (its shared body is committed, fmus/GraspBodyCylinderRanked.fmu)
 RANKED = REPO / "scenarios" / "cylinder_ranked.yaml"
 
 
 def cylinder_doc(**synthesis) -> dict:
-    """scenarios/cylinder.yaml as a mapping, with ``min_holding: 0`` and the given synthesis fields."""
+    """scenarios/cylinder.yaml as a mapping, with ``min_holding: 0``, straight paths (the fingers press at
+    the planned contacts) and the given synthesis fields."""
     import yaml
 
     doc = yaml.safe_load((REPO / "scenarios" / "cylinder.yaml").read_text())
+    doc.setdefault("simulation", {})["paths"] = "straight"
     syn = doc.setdefault("synthesis", {})
     syn.setdefault("constraints", {})["min_holding"] = 0
     syn.update(synthesis)
@@ -81,8 +83,8 @@ def _run_options():
 
 
 def test_the_bundled_ranked_scenario_is_the_issue_case():
-    """scenarios/cylinder_ranked.yaml is cylinder.yaml with min_holding 0, ranked by the closing of K
-    candidates: the case of the slow tests below."""
+    """scenarios/cylinder_ranked.yaml is cylinder.yaml with min_holding 0 on straight paths, ranked by the
+    closing of K candidates: the case of the slow tests below."""
     a, b = load_scenario(RANKED), validate(cylinder_doc(rank_by="closing", candidates=K), source="cylinder.yaml")
     assert a.model_dump(exclude={"name", "description", "source"}) == b.model_dump(exclude={"name", "description", "source"})
 
