@@ -39,13 +39,18 @@ from orchestrator.fmu.models import experiment_annotation, model_identifier_for,
 from orchestrator.fmu.postprocess import derivative_unit, parse_unit, short_literal
 from orchestrator.model import interface, modelgen
 
+from orchestrator.run.committed import SCENARIO_BODIES
+from orchestrator.sim.body import PAPER_FMU_NAMES
+
 from conftest import CURRENT_FMUS, committed_is_current
 
 FMUS = Path(__file__).resolve().parent.parent / "fmus"
 COMMITTED = sorted(p.stem for p in FMUS.glob("*.fmu"))
 #: the FMUs checked: the test builds and every committed FMU built with this post-processor
 ALL = sorted(set(CURRENT_FMUS) | {n for n in COMMITTED if committed_is_current(FMUS / f"{n}.fmu")})
-PAPER_BODIES = [n for n in COMMITTED if n.startswith("GraspBody")]
+#: the committed grasp bodies: the paper objects' and the bundled scenarios' (orchestrator/run/committed.py)
+PAPER_BODIES = sorted(PAPER_FMU_NAMES.values())
+COMMITTED_BODIES = sorted(PAPER_BODIES + list(SCENARIO_BODIES))
 XSD = Path(__import__("fmpy").__file__).resolve().parent / "schema" / "fmi3"
 _EXP = {"StartTime": "startTime", "StopTime": "stopTime", "Tolerance": "tolerance", "Interval": "stepSize"}
 
@@ -79,7 +84,8 @@ def build_record(folder: Path) -> dict:
 
 
 def test_every_library_model_and_paper_body_is_committed():
-    assert set(LIBRARY_MODELS) <= set(COMMITTED) and len(PAPER_BODIES) == 3
+    assert set(LIBRARY_MODELS) <= set(COMMITTED) and len(PAPER_BODIES) == 3 and set(COMMITTED_BODIES) <= set(COMMITTED)
+    assert {n for n in COMMITTED if n.startswith("GraspBody")} == set(COMMITTED_BODIES)  # none unaccounted for
 
 
 # ------------------------------------------------------------------------------------------------
@@ -226,13 +232,14 @@ def test_identifiers_and_tokens_are_distinct(extracted):
     roots = [md_root(extracted(n)) for n in ALL]
     assert len({r.find("CoSimulation").get("modelIdentifier") for r in roots}) == len(ALL)
     assert len({r.get("instantiationToken") for r in roots}) == len(ALL)
-    # the three paper bodies, all of class GraspBody, have three identifiers (their source hashes; those
+    # the committed bodies, all of class GraspBody, have one identifier each (their source hashes; those
     # built before the post-processor get them at their next build), none equal to the small test body's
     from orchestrator.fmu.build import build_info
 
-    paper = {model_identifier_for("SoftGrasp.GraspBody", digest=build_info(FMUS / f"{n}.fmu")["source_sha256"])
-             for n in PAPER_BODIES}
-    assert len(paper) == 3 and md_root(extracted("GraspBodySmall")).find("CoSimulation").get("modelIdentifier") not in paper
+    bodies = {model_identifier_for("SoftGrasp.GraspBody", digest=build_info(FMUS / f"{n}.fmu")["source_sha256"])
+              for n in COMMITTED_BODIES}
+    assert len(bodies) == len(COMMITTED_BODIES) == 5
+    assert md_root(extracted("GraspBodySmall")).find("CoSimulation").get("modelIdentifier") not in bodies
 
 
 @pytest.mark.parametrize("name", ALL)
