@@ -14,9 +14,16 @@ from fmpy.validation import validate_fmu
 from orchestrator.fmu.cosim import FMUModel, simulate_cs, simulate_me
 from orchestrator.errors import FMUError
 
+from orchestrator.run.committed import SCENARIO_BODIES
+
 from conftest import CURRENT_FMUS
 
 FMUS = sorted((Path(__file__).resolve().parent.parent / "fmus").glob("*.fmu"))
+#: the ones simulated and rebuilt from sources below (minutes per body): all but the bundled scenarios'
+#: bodies (orchestrator/run/committed.py), which are of the same generator and post-processor as the paper
+#: bodies checked here; they are validated and checked standing alone above like every FMU, and simulate
+#: in their scenarios' tests (test_closing's peanut, test_ranking's shared body)
+SIMULATED = [p for p in FMUS if p.stem not in SCENARIO_BODIES]
 
 # A smooth open-loop input per model family; CS holds inputs over a step, ME interpolates them.
 def _inputs(model):
@@ -67,7 +74,7 @@ def test_fmu_stands_alone(fmu):
             assert info.date_time == (1980, 1, 1, 0, 0, 0)
 
 
-@pytest.mark.parametrize("fmu", FMUS, ids=lambda p: p.stem)
+@pytest.mark.parametrize("fmu", SIMULATED, ids=lambda p: p.stem)
 def test_cs_and_me_agree(fmu):
     """CS (rumoca's RK45 per step) and ME (fmpy's CVode, relative tolerance 1e-8) give the same outputs
     within 2 % of range."""
@@ -152,7 +159,7 @@ def test_unknown_variable_names_nearest(single_contact_fmu):
         model.variable("nu_2")
 
 
-@pytest.mark.parametrize("fmu", FMUS, ids=lambda p: p.stem)
+@pytest.mark.parametrize("fmu", SIMULATED, ids=lambda p: p.stem)
 def test_sources_build_with_a_plain_c_compiler(fmu, tmp_path):
     """An importing tool rebuilds the binary from sources/ alone (buildDescription.xml), even at -O0,
     and the library loads with every symbol resolved."""
