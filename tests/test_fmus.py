@@ -1,4 +1,5 @@
-"""Every FMU in fmus/ is valid FMI 3.0, simulates in CS and ME, and CS agrees with ME; so do the FMUs of this
+"""Every FMU in fmus/ is valid FMI 3.0 and stands alone; the library's and the paper bodies simulate in CS and
+ME, CS agrees with ME and their sources build with a plain C compiler; so do the FMUs of this
 checkout's build step (``current_fmu``, tests/conftest.py), and with their nominals ME agrees with CS at the
 importer's default tolerance too (issue 17)."""
 
