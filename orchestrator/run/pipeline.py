@@ -319,14 +319,14 @@ def _hand_paths(run: RunOptions, grasp, mesh=None):
     tips, counts, depths, miss = np.empty_like(m.positions), np.empty_like(m.counts), np.empty(3), np.empty(3)
     for k, f in enumerate(grasp.assignment):  # hand finger k takes synthesis contact f = FMU finger f
         tips[:, f], counts[:, f], depths[f], miss[f] = m.positions[:, k], m.counts[:, k], depth[k], m.miss[k]
-    touch = None
+    touch = first = None
     if mesh is not None:
         touch = np.full(3, opts.approach_gap)
-        for f in range(3):
-            i = first_touch(mesh, tips[:, f], run.fingertip_radius)
+        first = tuple(first_touch(mesh, tips[:, f], run.fingertip_radius) for f in range(3))
+        for f, i in enumerate(first):
             if i is not None:  # the waypoint before it: the approach slows down no later than there
                 touch[f] = float((tips[max(i - 1, 0), f] - tips[0, f]) @ -np.asarray(grasp_normals(grasp, f)))
-    return HandPaths(tips, counts, miss, touch), depths
+    return HandPaths(tips, counts, miss, touch, first), depths
 
 
 def grasp_normals(grasp, f: int) -> np.ndarray:
@@ -386,7 +386,7 @@ def run_closing(run: RunOptions | Scenario, obj: ObjectModel, syn, grasp, *, pro
     result = close(fmu)
     touched = None
     if paths is not None:
-        touched = hand_touches(obj.mesh, paths.positions, run.fingertip_radius, contacts)
+        touched = hand_touches(obj.mesh, paths.positions, run.fingertip_radius, contacts, paths.first_touch)
         missing = uncovered_facets(fmu, obj.mesh, traversed(paths, result.finger_advance), run.fingertip_radius)
         if any(missing):
             t0 = time.perf_counter()
@@ -524,7 +524,8 @@ def run_scenario(scn: RunOptions | Scenario, out_root: str | Path | None = None,
         if best.paths is not None:
             from ..sim.body import hand_touches
 
-            touched = hand_touches(obj.mesh, best.paths.positions, run.fingertip_radius, best.contacts)
+            touched = hand_touches(obj.mesh, best.paths.positions, run.fingertip_radius, best.contacts,
+                                   best.paths.first_touch)
         clo = ClosingStage(ranking.fmu, best.contacts, best.result, best.paths, rt["fmu"], best.path_depth, touched)
         timings.update(synthesis=rt["candidates"], fmu=rt["fmu"], closing=rt["closings"])
         stages: dict = {"object": obj, "synthesis": syn, "pregrasp": grasp, "arm": plan, "closing": clo,

@@ -152,19 +152,20 @@ def first_touch(mesh, path: np.ndarray, R: float) -> int | None:
     return None
 
 
-def hand_touches(mesh, paths: np.ndarray, R: float, planned: GraspContacts) -> GraspContacts:
+def hand_touches(mesh, paths: np.ndarray, R: float, planned: GraspContacts, first=None) -> GraspContacts:
     """Where fingertips of radius ``R`` (m) moving along ``paths`` (T, 3, 3) (tip centres per FMU finger,
     object frame, m) first meet the undeformed surface of ``mesh``: the contact point (the surface point
     nearest the tip centre there, trimesh.triangles.closest_point) and the outward normal (from it to the
     tip centre), per finger; a finger that never touches keeps its ``planned`` contact. On hand paths
     these are the contacts the closing's thresholds belong to: the fingers do not pass through the
-    planned ones (a 1:3 closing of a finger planned on a breakaway touches 4-7 mm from it)."""
+    planned ones (a 1:3 closing of a finger planned on a breakaway touches 4-7 mm from it). ``first``:
+    the per-finger :func:`first_touch` indices when the caller has them (None: computed here)."""
     from trimesh.triangles import closest_point
 
     tri = np.asarray(mesh.nodes, float)[np.asarray(mesh.surface_faces)]
     points, normals = np.array(planned.points, float), np.array(planned.normals, float)
     for f in range(3):
-        i = first_touch(mesh, paths[:, f], R)
+        i = first_touch(mesh, paths[:, f], R) if first is None else first[f]
         if i is None:
             continue
         q = np.asarray(paths[i, f], float)

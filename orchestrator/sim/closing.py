@@ -221,6 +221,8 @@ class HandPaths:
     miss: np.ndarray | None = None  # (3,) m: each finger's reference tip centre from its contact's target
     touch: np.ndarray | None = None  # (3,) m along each inward normal from the start where the tip meets the
     #                                  undeformed surface (None: the approach gap, as on straight paths)
+    first_touch: tuple | None = None  # (3,) per finger the waypoint index where the tip first meets the undeformed
+    #                                   surface (None inside: never; None: not computed)
 
 
 def finger_track(contacts: GraspContacts, fmu: BodyFMU, R: float, gap: float, paths) -> FingerPaths:
