@@ -159,13 +159,13 @@ def test_table_entries_reach_the_xml(raw):
     assert "nominal" not in before["pen"] and "DefaultExperiment" not in (raw / "modelDescription.xml").read_text()
     report = postprocess(raw, model_identifier="X_1", default_experiment={"StartTime": 0, "StopTime": 0.35, "Interval": 0.001},
                          variables={"R": VariableInfo(display_unit="um", description="radius", max=0.1),
-                                    "pen": VariableInfo(nominal=2e-4), "wLimit": VariableInfo(nominal=1e-4)},
+                                    "pen": VariableInfo(nominal=2e-4), "wn": VariableInfo(nominal=1e-4)},
                          patterns=[(r"E(\d)", VariableInfo(description="modulus {0}"))], keep_locals=lambda n: n == "omega")
     vs = md_variables(raw)
     assert vs["R"]["displayUnit"] == "um" and vs["R"]["description"] == "radius" and vs["R"]["max"] == "0.1"
     assert vs["E1"]["description"] == "Young's modulus of the fingertip (steel-like)"  # patterns only fill gaps
-    assert vs["pen"]["nominal"] == "0.0002" and vs["wLimit"]["nominal"] == "0.0001"
-    assert "omega" in vs and "Psi" not in vs and "anchorRate" not in vs  # locals: only those asked for
+    assert vs["pen"]["nominal"] == "0.0002" and vs["wn"]["nominal"] == "0.0001"
+    assert "omega" in vs and "Psi" not in vs and "slipRate" not in vs  # locals: only those asked for
     root = ET.parse(raw / "modelDescription.xml").getroot()
     assert root.find("DefaultExperiment").attrib == {"startTime": "0.0", "stopTime": "0.35", "stepSize": "0.001"}
     assert {el.get("modelIdentifier") for el in root if el.tag in ("ModelExchange", "CoSimulation")} == {"X_1"}

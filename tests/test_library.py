@@ -93,3 +93,38 @@ def test_examples_simulate_the_documented_experiments(tmp_path):
     small = tr[(tr.strain > 0.002) & (tr.strain < 0.006)]
     assert np.polyfit(small.strain, small.stress, 1)[0] == pytest.approx(law.E, rel=0.05)
     assert (small.lateralStrain / small.strain).mean() == pytest.approx(law.nu, rel=0.05)
+
+
+_IF_IN_FUNCTION = """package IfInFunction
+  function sideOf "1 when d >= 0, else -1: the facet contact's side test"
+    input Real d;
+    output Real s;
+  algorithm
+    s := noEvent(if d >= 0 then 1 else -1);
+  end sideOf;
+  model Sweep
+    Real d(start = -1, fixed = true);
+    output Real inFunction;
+    output Real inEquation;
+  equation
+    der(d) = 1;
+    inFunction = sideOf(d);
+    inEquation = noEvent(if d >= 0 then 1 else -1);
+  end Sweep;
+end IfInFunction;
+"""
+
+
+def test_rumoca_folds_if_expressions_in_functions(tmp_path):
+    """Why the grasp bodies' facet contact and stick/slip are generated equations and not Functions
+    (issue 19, item 5a): rumoca 0.9.20 evaluates an if-expression inside a function's algorithm once,
+    to a constant, while the same expression in an equation switches. Both laws test sides and
+    limits (``noEvent(if ...)``); a min/max rewrite would change their arithmetic, and the paper
+    objects' thresholds must stay bit-identical. When this test fails, the compiler has been fixed
+    and the generator can call Functions."""
+    from orchestrator.fmu.cosim import FMUModel, simulate_cs
+
+    fmu = fmu_build.build_fmu(_IF_IN_FUNCTION, "IfInFunction.Sweep", tmp_path / "Sweep.fmu").fmu
+    tr = simulate_cs(FMUModel.load(fmu), {}, None, 2.0, 0.1, outputs=["inFunction", "inEquation"])
+    assert set(tr.inEquation) == {-1.0, 1.0}      # the equation switches at d = 0
+    assert set(tr.inFunction) == {-1.0}           # the function's output is the folded constant

@@ -76,6 +76,8 @@ def test_stick_then_slip(single_contact_fmu):
     assert (tr.slipping.to_numpy()[stick] == 0).all()
     # slip: Coulomb (eq. 9), opposite to the sliding velocity, flagged as slipping
     np.testing.assert_allclose(tr.ft.to_numpy()[slip], -limit[slip], rtol=1e-3)
+    # the deformation rests on the slip limit (the bodies' rate law): the anchor s = u - w follows the tip
+    np.testing.assert_allclose(kt * np.abs(tr.w.to_numpy()[slip]), limit[slip], rtol=1e-3)
     assert (tr.slipping.to_numpy()[slip] == 1).all()
 
 

@@ -12,9 +12,9 @@ model SingleContact "Rigid hemispherical fingertip indenting and sliding on a de
   parameter SoftGrasp.Units.TranslationalSpringConstant kt(min = 0) = 1e4 "Tangential stick stiffness (eq. 10)";
   parameter SoftGrasp.Units.TranslationalDampingConstant ct(min = 0) = 1 "Tangential stick damping (eq. 10)";
   parameter SoftGrasp.Units.Frequency fCrit(min = 0) = 200 "Cut-off of the critically damped filter that turns the prescribed motion into a smooth position and velocity";
-  parameter SoftGrasp.Units.Time tauRelax(min = 0) = 1e-4 "Time constant with which a slipping anchor is pulled back onto the slip limit";
+  parameter SoftGrasp.Units.Time tauRelax(min = 0) = 1e-4 "Time constant with which a slipping contact returns onto the slip limit";
   parameter SoftGrasp.Units.Velocity vSlip(min = 0) = 1e-6 "Sliding speed above which a contact at the friction limit counts as slipping";
-  parameter SoftGrasp.Units.Time tauReset(min = 0) = 1e-3 "Time constant with which the anchor resets onto the contact point out of contact";
+  parameter SoftGrasp.Units.Time tauReset(min = 0) = 1e-3 "Time constant with which the tangential deformation resets out of contact";
   // Psi, K and C depend on parameters only, but rumoca 0.9.20 cannot write a parameter bound to a
   // function call into modelDescription.xml, so they are (constant) variables here.
   SoftGrasp.Units.Pressure Psi = Functions.effectiveModulus(E1, nu1, E2, nu2) "Effective modulus (eq. 7)";
@@ -27,7 +27,7 @@ model SingleContact "Rigid hemispherical fingertip indenting and sliding on a de
   SoftGrasp.Units.Velocity penRate(start = 0, fixed = true) "Penetration rate (state)";
   SoftGrasp.Units.Length slide(start = 0, fixed = true) "Tangential position (state)";
   SoftGrasp.Units.Velocity slideRate(start = 0, fixed = true) "Tangential velocity (state)";
-  SoftGrasp.Units.Length anchor(start = 0, fixed = true) "Sticking anchor (state)";
+  SoftGrasp.Units.Length wDef(start = 0, fixed = true) "Tangential deformation P_c - P_s (state)";
   output SoftGrasp.Units.Length delta "Penetration";
   output SoftGrasp.Units.Velocity deltaDot "Penetration rate";
   output SoftGrasp.Units.Length u "Tangential position of the tip";
@@ -39,8 +39,8 @@ model SingleContact "Rigid hemispherical fingertip indenting and sliding on a de
   output Real slipping(unit = "1") "1 while sliding at the friction limit, 0 while sticking or out of contact";
 protected
   SoftGrasp.Units.AngularFrequency omega = 2*3.14159265358979323846*fCrit;
-  SoftGrasp.Units.Length wLimit "Largest stick deformation, mu*fn/kt";
-  SoftGrasp.Units.Velocity anchorRate "Velocity of the anchor";
+  SoftGrasp.Units.Length wn "Magnitude of the tangential deformation, |w|";
+  SoftGrasp.Units.Velocity slipRate "Slip velocity: the part of the sliding that would stretch w beyond mu*fn/kt, plus the return onto the limit";
   SoftGrasp.Units.Velocity wDot "Rate of the tangential deformation";
 equation
   // Prescribed motion through a critically damped second-order filter (as MSL's Position source
@@ -53,20 +53,24 @@ equation
   deltaDot = penRate;
   u = slide;
   uDot = slideRate;
-  s = anchor;
   fn = Functions.normalForce(delta, deltaDot, K, C, n);
-  w = u - s;
-  wLimit = mu*fn/kt;
-  // Anchor: fixed while sticking; follows the contact point while slipping (|w| at the slip limit and
-  // moving outward), relaxed back onto the limit when fn drops; reset onto the point out of contact.
-  der(anchor) = anchorRate;
-  // (the slip test has a relative tolerance of 1e-4 so that |w| resting on the limit reads as slip)
-  anchorRate = noEvent(if delta <= 0 then w/tauReset else if abs(w) >= wLimit*(1 - 1e-4) then (if w*uDot > 0 then uDot else 0) + (w - wLimit*w/max(abs(w), 1e-15))/tauRelax else 0);
+  // Stick/slip in rate form, the generated grasp bodies' law (orchestrator/model/modelgen.py) on one
+  // tangent axis: the deformation w follows the sliding while sticking; at the limit
+  // k_t*|w| >= mu*f_n (relative tolerance 1e-4, so that |w| resting on the limit reads as slip) the
+  // slip rate removes the outward part of the sliding and returns w onto the limit with the time
+  // constant tauRelax when f_n drops; out of contact w resets with tauReset.
+  w = wDef;
+  s = u - w;
+  // (abs in noEvent: rumoca 0.9.20 counts a bare abs as a relation, and a model with relations gets
+  // no Co-Simulation interface)
+  wn = noEvent(abs(w));
+  slipRate = noEvent(if kt*wn >= mu*fn*(1 - 1e-4) and wn > 0 then max(0, w*uDot/wn) + max(0, kt*wn - mu*fn)/(kt*tauRelax) else 0);
+  wDot = noEvent(if fn > 0 then uDot - slipRate*w/max(wn, 1e-15) else -w/tauReset);
+  der(wDef) = wDot;
   // Function arguments are plain variables: rumoca 0.9.20 crashes on expression arguments to
-  // functions using min/max, and mishandles der() used outside its own equation.
-  wDot = uDot - anchorRate;
+  // functions using min/max.
   ft = Functions.saturatedTangentialForce(w, wDot, fn, mu, kt, ct);
-  slipping = noEvent(if delta > 0 and abs(w) >= wLimit*(1 - 1e-4) and abs(uDot) > vSlip then 1 else 0);
+  slipping = noEvent(if fn > 0 and kt*wn >= mu*fn*(1 - 1e-4) and abs(uDot) > vSlip then 1 else 0);
   annotation(experiment(StartTime = 0, StopTime = 1, Interval = 0.001), Documentation(info = "<html>
 <p>A rigid hemispherical fingertip of radius R (material 1) indents a deformable body (material 2)
 by the prescribed depth <code>deltaRef</code> and slides tangentially by <code>uRef</code>; both
@@ -76,12 +80,15 @@ the contact law sees a smooth penetration &delta; and rate.</p>
 <p>Normal force (Zaidi et al. 2020, eqs. 4-8): f<sub>n</sub> = max(0, K &delta;<sup>n</sup> + C d&delta;/dt)
 in contact, K = 2 &Psi; &radic;R, C = 4 &pi; R &gamma;, &Psi; = 1/((1 - &nu;<sub>1</sub><sup>2</sup>)/E<sub>1</sub>
 + (1 - &nu;<sub>2</sub><sup>2</sup>)/E<sub>2</sub>).</p>
-<p>Friction (eqs. 9-10): the sticking anchor P<sub>s</sub> is a state. While the tangential deformation
-w = P<sub>c</sub> - P<sub>s</sub> is inside |w| &lt; &mu; f<sub>n</sub>/k<sub>t</sub> the anchor stays
-and the force is the stick spring-damper -(k<sub>t</sub> w + c<sub>t</sub> dw/dt); at the limit the
-anchor follows the contact point (slip at &mu; f<sub>n</sub>), is pulled back onto the limit with the
-time constant <code>tauRelax</code> when f<sub>n</sub> drops, and resets onto the point out of
-contact. <code>slipping</code> is 1 while the contact slides at the friction limit.</p>
+<p>Friction (eqs. 9-10), in rate form: the tangential deformation w = P<sub>c</sub> - P<sub>s</sub>
+between the contact point and the sticking anchor is a state. While |w| &lt; &mu; f<sub>n</sub>/k<sub>t</sub>
+it follows the sliding (the anchor stays) and the force is the stick spring-damper
+-(k<sub>t</sub> w + c<sub>t</sub> dw/dt); at the limit the slip rate removes the part of the sliding
+that would stretch w further (the anchor follows the contact point: slip at &mu; f<sub>n</sub>) and
+returns w onto the limit with the time constant <code>tauRelax</code> when f<sub>n</sub> drops; out
+of contact w resets with <code>tauReset</code>. This is the stick/slip law of the generated grasp
+bodies (one per fingertip, there on the tangent plane of the contact normal) on one tangent axis.
+<code>slipping</code> is 1 while the contact slides at the friction limit.</p>
 <p>See <code>Examples.PressAndSlide</code> for a press of 0.5 mm into the paper's foam followed by
 a 2 mm slide: 13.0 N normal force (K &delta;<sup>1.5</sup>) and a tangential force that saturates at
 &mu; f<sub>n</sub> = 6.5 N.</p>

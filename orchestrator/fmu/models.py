@@ -224,7 +224,7 @@ def _single_contact() -> Table:
         "penRate": VariableInfo(nominal=1e-3, description="Penetration rate (state of the motion filter)"),
         "slide": VariableInfo(nominal=1e-3, description="Tangential position of the tip (state of the motion filter)"),
         "slideRate": VariableInfo(nominal=1e-2, description="Tangential velocity of the tip (state of the motion filter)"),
-        "anchor": VariableInfo(nominal=1e-3, description="Sticking anchor P_s (state)"),
+        "wDef": VariableInfo(nominal=1e-4, description="Tangential deformation P_c - P_s (state)"),
         "delta": VariableInfo(nominal=1e-4), "deltaDot": VariableInfo(nominal=1e-3), "u": VariableInfo(nominal=1e-3),
         "uDot": VariableInfo(nominal=1e-2), "s": VariableInfo(nominal=1e-3), "w": VariableInfo(nominal=1e-4),
         "fn": VariableInfo(nominal=10.0), "ft": VariableInfo(nominal=1.0),
@@ -233,7 +233,7 @@ def _single_contact() -> Table:
                                       "which FMI base units cannot express"),
         "C": VariableInfo(),
         "omega": VariableInfo(description="Angular cut-off frequency of the motion filter, 2*pi*fCrit"),
-        "wLimit": VariableInfo(), "anchorRate": VariableInfo(), "wDot": VariableInfo(),
+        "wn": VariableInfo(), "slipRate": VariableInfo(), "wDot": VariableInfo(),
         "E1": VariableInfo(display_unit="GPa"),
     }
     return v, [], lambda name: False
