@@ -75,17 +75,19 @@ def bench(name: str, k: int, workers: int, sequential: bool, fallback: bool = Tr
         t0 = time.perf_counter()
         clo = run_closing(run, obj, syn, hand)
         t_single_own = time.perf_counter() - t0 - clo.build_s
-    # the ranking
+    # the ranking, as rank_candidates runs it: one set of workers (started first) plans and closes
     t0 = time.perf_counter()
-    cands, skipped = rkm.prepare_candidates(run, obj, k)
-    t_cands = time.perf_counter() - t0
-    t0 = time.perf_counter()
-    fmu = rkm.shared_body(run, obj, cands)
-    t_build = time.perf_counter() - t0
-    t0 = time.perf_counter()
-    jobs = rkm.closing_jobs(run, obj, cands, fmu)
-    outcomes = rkm.run_closings(jobs, workers=workers)
-    t_close = time.perf_counter() - t0
+    with rkm.worker_pool(run.synthesis) as pool:
+        cands, skipped = rkm.prepare_candidates(run, obj, k, pool=pool)
+        t_cands = time.perf_counter() - t0
+        t0 = time.perf_counter()
+        fmu = rkm.shared_body(run, obj, cands)
+        t_build = time.perf_counter() - t0
+        t0 = time.perf_counter()
+        jobs = rkm.closing_jobs(run, obj, cands, fmu)
+        t_jobs = time.perf_counter() - t0
+        outcomes = rkm.run_closings(jobs, workers=workers, pool=pool)
+        t_close = time.perf_counter() - t0
     # one closing in this process: the geometric choice on the shared body (same thresholds as on its own)
     t0 = time.perf_counter()
     one = rkm.close_job(*jobs[0])
@@ -112,7 +114,7 @@ def bench(name: str, k: int, workers: int, sequential: bool, fallback: bool = Tr
         "single_closing_own_s": t_single_own if clo is not None else None, "single_closing_shared_s": t_single_shared,
         "single_method": one[2].method if one[2] is not None else None,
         "ratio_run": (t_cands + t_close) / (t_plan + t_single),
-        "candidates_s": t_cands, "closings_s": t_close, "sequential_closings_s": t_seq,
+        "candidates_s": t_cands, "closings_s": t_close, "closing_jobs_s": t_jobs, "sequential_closings_s": t_seq,
         "ratio_ranking": (t_cands + t_close) / t_single, "ratio_closings": t_close / t_single,
         "closing_walls_s": [c.wall_s for c in cands],
         "shared_build_s": t_build, "shared_cached": bool(fmu.cached), "shared_codegen_s": fmu.codegen_s,
@@ -139,9 +141,10 @@ def write(rows: list[dict], append: bool = True) -> Path:
           "`python bench/ranking.py " + " ".join(r["object"] for r in rows) + "`: per object in one process, the "
           "single-grasp run's closing (quasi-static, with the lift check, on the geometric choice's body FMU) and "
           f"the ranking of K = {rows[0]['K']} candidates on {rows[0]['workers']} worker processes (local executor) "
-          "on one shared body FMU. Ranking = candidates (Algorithm 1, hand and arm of each) + the closings "
-          "(worker start-up included); the shared body's one-off build is excluded and reported below. "
-          "2-core machine shared with other jobs (load average in the last column): wall times vary between runs.", "",
+          "on one shared body FMU. Ranking = candidates (Algorithm 1, hand and arm of each: the first in this process, "
+          "the rest on the workers) + the closings (the same workers, started before the candidates: their start-up "
+          "is in the candidates' time); the shared body's one-off build is excluded and reported below. "
+          "2-core machine (load average in the last column): wall times vary between runs.", "",
           "| object | one closing s (own body / shared body) | single run s (plan + closing) | candidates s | K closings s "
           "| ranking / one closing | K closings / one closing | ranking / single run | sequential K closings s | stable "
           "| chosen rank | geometric choice stable | load |",

@@ -170,6 +170,40 @@ def test_candidates_are_algorithm_1_order_and_reachable(cylinder_candidates):
     assert q2 == sorted(q2)
 
 
+def test_candidates_planned_on_the_workers_are_the_ones_planned_here(cylinder_candidates):
+    """The ranking plans the hands and arms after the first candidate on its worker pool: the same
+    candidates, in the same finger order, with the same pregrasps and arm plans as one by one here."""
+    from orchestrator.run.ranking import prepare_candidates, warm_worker
+    from orchestrator.run.batch import LocalPool
+
+    run, obj, here = cylinder_candidates
+    with LocalPool(2) as pool:
+        pool.start(warm_worker)
+        there, _skipped = prepare_candidates(run, obj, K, pool=pool)
+    assert [(c.synthesis_rank, c.order) for c in there] == [(c.synthesis_rank, c.order) for c in here]
+    for a, b in zip(here, there):
+        assert a.grasp.indices == b.grasp.indices and a.hand.q_m == b.hand.q_m
+        np.testing.assert_array_equal(a.hand.tcp.homogeneous, b.hand.tcp.homogeneous)
+        np.testing.assert_array_equal(a.arm.trajectory.q_arm, b.arm.trajectory.q_arm)
+        np.testing.assert_array_equal(a.arm.trajectory.q_hand, b.arm.trajectory.q_hand)
+
+
+def test_a_local_pool_keeps_its_workers_across_maps():
+    import os
+
+    from orchestrator.run.batch import LocalPool
+
+    with LocalPool(2) as pool:
+        pool.start()
+        first = set(pool.map(os.getpid, [()] * 6))
+        second = set(pool.map(os.getpid, [()] * 6))
+        assert pool.map(math.hypot, [(3.0, 4.0), (5.0, 12.0)]) == [5.0, 13.0]
+        with pytest.raises(ValueError, match="math domain error"):
+            pool.map(math.sqrt, [(4.0,), (-1.0,)])
+        third = set(pool.map(os.getpid, [()] * 6))
+    assert first == second == third and os.getpid() not in first and 1 <= len(first) <= 2
+
+
 def test_shared_body_facets_are_the_union_of_the_candidates(cylinder_candidates):
     """One spec for all: per finger the union of every candidate's own facet candidates (in its
     finger order), the far-side guard on; one candidate alone gives exactly the single-grasp text."""

@@ -186,13 +186,18 @@ def test_fast_equals_brute_force(kind, n, seed, q1_max, n_runner_up):
        z_table=st.one_of(st.none(), st.floats(-0.04, 0.01)),
        max_side=st.one_of(st.none(), st.floats(0.01, 0.1)),
        max_dev=st.one_of(st.none(), st.floats(0.2, 1.5)),
-       reach_mod=st.one_of(st.none(), st.integers(2, 5)))
-def test_fast_equals_brute_force_with_constraints(kind, n, seed, z_table, max_side, max_dev, reach_mod):
+       reach_mod=st.one_of(st.none(), st.integers(2, 5)), batched=st.booleans())
+def test_fast_equals_brute_force_with_constraints(kind, n, seed, z_table, max_side, max_dev, reach_mod, batched):
     p, com, nrm = _cloud(kind, n, seed)
     # a reach predicate that rejects triangles whose index sum is divisible by reach_mod (by position)
     lookup = {tuple(np.round(x, 15)): i for i, x in enumerate(p)}
-    reach = None if reach_mod is None else (
-        lambda pts: sum(lookup[tuple(np.round(x, 15))] for x in pts) % reach_mod != 0)
+
+    def reach(pts):
+        return sum(lookup[tuple(np.round(x, 15))] for x in pts) % reach_mod != 0
+
+    if batched:   # evaluated several triangles ahead (as on worker processes): the same result
+        reach.batch = lambda many: [reach(x) for x in many]
+    reach = None if reach_mod is None else reach
     cons = SynthesisConstraints(z_table=z_table, table_margin=0.002 if z_table is not None else 0.0,
                                 max_side=max_side, max_normal_deviation=max_dev, reach=reach)
     fast = _fast_equals_brute(p, com, normals=nrm, q1_max=0.4, constraints=cons, n_runner_up=3)

@@ -49,7 +49,10 @@ class SynthesisConstraints:
     """Filters on candidate triangles (SI). ``z_table`` (m): contacts need ``z > z_table + table_margin``;
     ``max_side`` (m): longest triangle side; ``max_normal_deviation`` (rad): largest angle between each
     contact's normal and the triangle plane (needs normals); ``reach``: ``reach(points (3, 3) m) -> bool``,
-    evaluated lazily on ranked candidates only (it is not counted in ``n_psi``); ``min_holding``
+    evaluated lazily on ranked candidates only (it is not counted in ``n_psi``); when it has a
+    ``batch(list of points) -> list of bool`` attribute (the same predicate on several triangles at once,
+    e.g. on worker processes), the next triangles in rank order are evaluated together, as many as
+    candidates are still missing (the result is the same); ``min_holding``
     (dimensionless, needs normals): the largest weight the three contacts can hold against gravity,
     with normal forces of at most 1 each, friction ``mu`` and torques balanced about the centre of
     mass (:func:`orchestrator.grasp.quality.holding_capacity`), must reach this; lazy like ``reach``.
@@ -504,14 +507,15 @@ def _rank(prob: _Problem, tri: np.ndarray, q1: np.ndarray, q2: np.ndarray, need:
         unseen = cover_key
     order = np.lexsort((tri[:, 2], tri[:, 1], tri[:, 0], lb))
     pool_lb = math.inf                 # lower bound on the score of candidates left unevaluated
-    for o in order:
+    reached: dict[int, bool] = {}      # reach of the triangles evaluated ahead (reach.batch)
+    for pos, o in enumerate(order):
         if len(chosen) >= need and lb[o] > chosen[need - 1].score:
             break
         if use_eps and eps_budget[0] <= 0:
             pool_lb = float(lb[o])
             break
         idx = tuple(int(x) for x in tri[o])
-        if reach is not None and not bool(reach(prob.P[list(idx)].copy())):
+        if reach is not None and not _reaches(prob, reach, reached, order, pos, tri, max(1, need - len(chosen))):
             continue
         if holding is not None and _holding(prob, idx) < holding:
             continue
@@ -533,6 +537,19 @@ def _rank(prob: _Problem, tri: np.ndarray, q1: np.ndarray, q2: np.ndarray, need:
         certified = True
     gap = 0.0 if certified else max(0.0, chosen[0].score - floor)
     return chosen, certified, gap
+
+
+def _reaches(prob: _Problem, reach, reached: dict, order: np.ndarray, pos: int, tri: np.ndarray, ahead: int) -> bool:
+    """``reach`` of the triangle at rank position ``pos``; with ``reach.batch``, it and the next ``ahead - 1``
+    triangles in rank order are evaluated together (kept in ``reached``)."""
+    o = int(order[pos])
+    if o not in reached:
+        batch = getattr(reach, "batch", None)
+        todo = [o] if batch is None else [int(x) for x in order[pos:pos + ahead] if int(x) not in reached]
+        points = [prob.P[list(int(i) for i in tri[x])].copy() for x in todo]
+        found = [reach(points[0])] if batch is None else batch(points)
+        reached.update(zip(todo, (bool(v) for v in found)))
+    return reached[o]
 
 
 def _holding(prob: _Problem, idx) -> float:

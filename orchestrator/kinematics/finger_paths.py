@@ -192,7 +192,7 @@ class _FingerMotor:
 
         lo, hi = self._range()
         grid = np.linspace(self.q0, hi if along > 0 else lo, 2001)
-        vals = np.array([f(q) for q in grid])
+        vals = self._along(grid) - along   # the bracket only: brentq refines on f
         cross = np.nonzero(np.sign(vals[1:]) != np.sign(vals[:-1]))[0]
         if len(cross) == 0:
             reach = float(np.max(vals + along) if along > 0 else np.min(vals + along))

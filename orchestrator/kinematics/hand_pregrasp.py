@@ -471,9 +471,11 @@ def radial_normals(points, center=(0.0, 0.0, 0.0)) -> np.ndarray:
 
 
 def reach_predicate(surface_points, surface_normals, *, tip_radius: float = hand.TIP_RADIUS,
-                    object_points=None, coupled: bool | None = None, finger_model: str | None = None):
+                    object_points=None, coupled: bool | None = None, finger_model: str | None = None, mapper=None):
     """``reach(points (3, 3) m) -> bool`` for grasp synthesis: looks each contact's normal up among the
-    surface points (nearest neighbour) and calls :func:`hand_can_reach`."""
+    surface points (nearest neighbour) and calls :func:`hand_can_reach`. With ``mapper`` (``mapper(fn,
+    tasks) -> results in task order``, e.g. a worker pool's map) the predicate also has ``batch(list of
+    points) -> list of bool``, which evaluates several triangles through it."""
     from scipy.spatial import cKDTree
 
     model = resolve_finger_model(finger_model, coupled)
@@ -482,8 +484,18 @@ def reach_predicate(surface_points, surface_normals, *, tip_radius: float = hand
     tree = cKDTree(pts)
     obj = pts if object_points is None else object_points
 
-    def reach(points) -> bool:
-        _, idx = tree.query(np.asarray(points, float))
-        return hand_can_reach(points, nrm[idx], tip_radius=tip_radius, object_points=obj, finger_model=model)
+    def task(points) -> tuple:
+        points = np.asarray(points, float)
+        return points, nrm[tree.query(points)[1]], tip_radius, obj, model
 
+    def reach(points) -> bool:
+        return reach_task(*task(points))
+
+    if mapper is not None:
+        reach.batch = lambda many: mapper(reach_task, [task(p) for p in many])
     return reach
+
+
+def reach_task(points, normals, tip_radius: float, object_points, finger_model: str) -> bool:
+    """:func:`hand_can_reach` with positional arguments: one task of a reach predicate's ``batch``."""
+    return hand_can_reach(points, normals, tip_radius=tip_radius, object_points=object_points, finger_model=finger_model)

@@ -40,7 +40,7 @@ from .inputs import inputs_hash
 from .scenario import MAX_SWEEP_RUNS, STAGES, ScenarioError, _read_yaml, validate
 from .sweeps import expand
 
-__all__ = ["PlannedRun", "BatchResult", "collect", "is_complete", "run_batch", "map_tasks", "SUMMARY_COLUMNS",
+__all__ = ["PlannedRun", "BatchResult", "collect", "is_complete", "run_batch", "map_tasks", "LocalPool", "SUMMARY_COLUMNS",
            "write_summary_csv"]
 
 SUMMARY_COLUMNS = ["scenario", "status", "stable", "f1_N", "f2_N", "f3_N", "Q1", "Q2_mm", "epsilon",
@@ -378,42 +378,88 @@ def run_batch(targets: list[str], *, out_root: str | Path = "results", jobs: int
     return BatchResult(ordered, csv_path, time.perf_counter() - t0, interrupted)
 
 
-def _local_map(fn, tasks: list[tuple], jobs: int, tick=None):
-    """``fn(*task)`` for every task on ``jobs`` spawned worker processes; yields (task index, result,
-    exception or None) as tasks finish, and calls ``tick(progress queue)`` every 0.2 s. Closing the
-    generator early (an interrupt) terminates the workers (SIGTERM, then SIGKILL after a grace period)
-    and reaps them."""
-    import multiprocessing as mp
-    import os
-    from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
+class LocalPool:
+    """``jobs`` spawned worker processes kept for several maps (the ranking plans its candidates and
+    closes them on the same workers, so they start and import once). Leaving the block normally
+    shuts them down; leaving it on an exception or an interrupt terminates them (SIGTERM, then
+    SIGKILL after a grace period) and reaps them. Workers start at once (:meth:`start`), so their
+    start-up overlaps what the parent does next."""
 
-    ctx = mp.get_context("spawn")  # no forked copies of pinocchio/fmpy/gmsh state
-    q = ctx.Queue()
-    pool = ProcessPoolExecutor(max_workers=max(1, min(jobs, len(tasks))), mp_context=ctx, initializer=_worker_init,
-                               initargs=(q, os.getpid()))
+    def __init__(self, jobs: int):
+        import multiprocessing as mp
+        import os
+        from concurrent.futures import ProcessPoolExecutor
+
+        self.jobs = max(1, int(jobs))
+        self._ctx = mp.get_context("spawn")  # no forked copies of pinocchio/fmpy/gmsh state
+        self.queue = self._ctx.Queue()
+        self._pool = ProcessPoolExecutor(max_workers=self.jobs, mp_context=self._ctx, initializer=_worker_init,
+                                         initargs=(self.queue, os.getpid()))
+
+    def start(self, warm=None) -> None:
+        """Spawn every worker now; ``warm()`` (a module-level function: imports) runs once in each."""
+        for _ in range(self.jobs):
+            self._pool.submit(_in_worker, warm or _no_op)
+
+    def imap(self, fn, tasks: list[tuple], tick=None):
+        """``fn(*task)`` for every task; yields (task index, result, exception or None) as tasks finish,
+        and calls ``tick(progress queue)`` every 0.2 s."""
+        from concurrent.futures import FIRST_COMPLETED, wait
+
+        futures = {self._pool.submit(_in_worker, fn, *task): i for i, task in enumerate(tasks)}
+        pending = set(futures)
+        try:
+            while pending:
+                done, pending = wait(pending, timeout=0.2, return_when=FIRST_COMPLETED)
+                if tick is not None:
+                    tick(self.queue)
+                for fut in sorted(done, key=futures.get):
+                    try:
+                        result, error = fut.result(), None
+                    except Exception as exc:  # the worker process died, or fn raised
+                        result, error = None, exc
+                    yield futures[fut], result, error
+            if tick is not None:
+                tick(self.queue)
+        finally:
+            for fut in pending:
+                fut.cancel()
+
+    def map(self, fn, tasks: list[tuple]) -> list:
+        """``fn(*task)`` for every task, the results in task order; an exception of a task is raised here."""
+        return _in_order(self.imap(fn, tasks), len(tasks))
+
+    def close(self, *, stop: bool = False) -> None:
+        if stop:
+            _stop_workers(self._ctx)
+        self._pool.shutdown(wait=not stop, cancel_futures=True)
+        self.queue.close()
+        self.queue.cancel_join_thread()
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, exc_type, exc, tb):
+        self.close(stop=exc_type is not None)
+        return False
+
+
+def _no_op() -> None:
+    return None
+
+
+def _local_map(fn, tasks: list[tuple], jobs: int, tick=None):
+    """``fn(*task)`` for every task on ``jobs`` spawned worker processes (a :class:`LocalPool` of its
+    own); yields (task index, result, exception or None) as tasks finish, and calls ``tick(progress
+    queue)`` every 0.2 s. Closing the generator early (an interrupt) terminates the workers (SIGTERM,
+    then SIGKILL after a grace period) and reaps them."""
+    pool = LocalPool(min(jobs, len(tasks)))
     finished = False
     try:
-        futures = {pool.submit(_in_worker, fn, *task): i for i, task in enumerate(tasks)}
-        pending = set(futures)
-        while pending:
-            done, pending = wait(pending, timeout=0.2, return_when=FIRST_COMPLETED)
-            if tick is not None:
-                tick(q)
-            for fut in sorted(done, key=futures.get):
-                try:
-                    result, error = fut.result(), None
-                except Exception as exc:  # the worker process died, or fn raised
-                    result, error = None, exc
-                yield futures[fut], result, error
-        if tick is not None:
-            tick(q)
+        yield from pool.imap(fn, tasks, tick)
         finished = True
     finally:
-        if not finished:
-            _stop_workers(ctx)
-        pool.shutdown(wait=finished, cancel_futures=True)
-        q.close()
-        q.cancel_join_thread()
+        pool.close(stop=not finished)
 
 
 def _dask_map(fn, tasks: list[tuple], jobs: int, scheduler: str | None = None, *, keys=None, on_event=None):
@@ -454,19 +500,29 @@ def _dask_map(fn, tasks: list[tuple], jobs: int, scheduler: str | None = None, *
             cluster.close()
 
 
-def map_tasks(fn, tasks: list[tuple], *, jobs: int = 2, executor: str = "local", scheduler: str | None = None):
+def map_tasks(fn, tasks: list[tuple], *, jobs: int = 2, executor: str = "local", scheduler: str | None = None,
+              pool: LocalPool | None = None):
     """``fn(*task)`` for every task on the batch executors (``local``: spawned processes; ``dask``:
     dask.distributed), ``jobs`` at a time; returns the results in task order. ``fn`` must be importable
-    by the workers (a module-level function); an exception of a task is raised here. Used by the
-    ranking of grasp candidates (:mod:`orchestrator.run.ranking`)."""
+    by the workers (a module-level function); an exception of a task is raised here. ``pool``: the
+    local workers of an open :class:`LocalPool` (``executor`` local only). Used by the ranking of grasp
+    candidates (:mod:`orchestrator.run.ranking`)."""
+    if pool is not None:
+        return pool.map(fn, tasks)
     if jobs < 1:
         raise InputError(f"must be at least 1, got {jobs}", field="jobs")
     if executor not in ("local", "dask"):
         raise InputError(f"must be local or dask, got {executor!r}", field="executor")
     if not tasks:
         return []
+    return _in_order(_local_map(fn, tasks, jobs) if executor == "local" else _dask_map(fn, tasks, jobs, scheduler),
+                     len(tasks))
+
+
+def _in_order(gen, n: int) -> list:
+    """The results of a stream of (task index, result, exception or None) in task order; the first
+    exception is raised (the stream is closed: its workers stop)."""
     out: dict[int, object] = {}
-    gen = _local_map(fn, tasks, jobs) if executor == "local" else _dask_map(fn, tasks, jobs, scheduler)
     try:
         for i, result, error in gen:
             if error is not None:
@@ -474,7 +530,7 @@ def map_tasks(fn, tasks: list[tuple], *, jobs: int = 2, executor: str = "local",
             out[i] = result
     finally:
         gen.close()
-    return [out[i] for i in range(len(tasks))]
+    return [out[i] for i in range(n)]
 
 
 def _run_local(todo, out_root: Path, jobs: int, scheduler, display):

@@ -171,15 +171,16 @@ def synthesize_grasp(run: RunOptions | Scenario, obj: ObjectModel) -> Grasp:
     return Grasp(syn, idx, obj.points[list(idx)], obj.normals[list(idx)], int(len(sel)))
 
 
-def candidate_grasps(run: RunOptions | Scenario, obj: ObjectModel, n: int) -> list[Grasp]:
+def candidate_grasps(run: RunOptions | Scenario, obj: ObjectModel, n: int, *, mapper=None) -> list[Grasp]:
     """Algorithm 1's ``n`` best triangles (fewer when fewer pass the constraints), best first, each as
-    the Grasp :func:`synthesize_grasp` would give if it were the best (the first one is that grasp)."""
+    the Grasp :func:`synthesize_grasp` would give if it were the best (the first one is that grasp).
+    ``mapper``: evaluates the hand-reach constraint of several triangles at once (a worker pool's map)."""
     import dataclasses
 
     from ..grasp.quality import grasp_quality
 
     run = _options(run)
-    syn, sel = _synthesis(run, obj, n_runner_up=max(0, n - 1))
+    syn, sel = _synthesis(run, obj, n_runner_up=max(0, n - 1), mapper=mapper)
     pts = obj.points[sel]
     length = syn.quality.torque_length_m if syn.quality is not None else None
     out = []
@@ -198,8 +199,9 @@ def candidate_grasps(run: RunOptions | Scenario, obj: ObjectModel, n: int) -> li
     return out
 
 
-def _synthesis(run: RunOptions, obj: ObjectModel, n_runner_up: int = 5):
-    """Algorithm 1 on the pre-selected surface points: (GraspSynthesis, indices of those points)."""
+def _synthesis(run: RunOptions, obj: ObjectModel, n_runner_up: int = 5, mapper=None):
+    """Algorithm 1 on the pre-selected surface points: (GraspSynthesis, indices of those points);
+    ``mapper``: see :func:`candidate_grasps`."""
     from ..grasp.synthesis import SynthesisConstraints, Weights, synthesize
 
     s = run.synthesis
@@ -224,7 +226,7 @@ def _synthesis(run: RunOptions, obj: ObjectModel, n_runner_up: int = 5):
         from ..kinematics.hand_pregrasp import reach_predicate
 
         reach = reach_predicate(pts, nrm, tip_radius=run.fingertip_radius, object_points=obj.points,
-                                finger_model=run.finger_model)
+                                finger_model=run.finger_model, mapper=mapper)
     cons = SynthesisConstraints(
         z_table=None if s.above_table is None else obj.table_z_obj,
         table_margin=0.0 if s.above_table is None else s.above_table,

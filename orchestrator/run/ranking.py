@@ -45,7 +45,8 @@ import numpy as np
 from ..errors import InputError, SoftGraspError
 
 __all__ = ["CRITERION", "PERTURBATION", "CandidateRun", "Ranking", "prepare_candidates", "shared_body", "closing_jobs",
-           "close_job", "evaluate", "choose", "rank_candidates", "write_ranking", "CANDIDATE_FILES"]
+           "close_job", "evaluate", "choose", "rank_candidates", "write_ranking", "CANDIDATE_FILES", "plan_candidate",
+           "worker_pool"]
 
 #: the selection criterion, lexicographic (module docstring)
 CRITERION = ("stable in the lift check",
@@ -136,10 +137,12 @@ class Ranking:
 
 # ------------------------------------------------------------------------------------- candidates
 
-def prepare_candidates(run, obj, k: int, *, progress=None) -> tuple[list[CandidateRun], list[dict]]:
+def prepare_candidates(run, obj, k: int, *, progress=None, pool=None) -> tuple[list[CandidateRun], list[dict]]:
     """Algorithm 1's best triangles in order, each put in the first reachable one's finger order, with
     its hand pregrasp and arm plan, until ``k`` are reachable (or Algorithm 1 has no more within
-    ``_LOOK_AHEAD * k``): (candidates, skipped ones with the reason)."""
+    ``_LOOK_AHEAD * k``): (candidates, skipped ones with the reason). With ``pool`` (an open
+    :class:`orchestrator.run.batch.LocalPool`) the hands and arms after the first reachable candidate
+    are planned on its workers; the candidates taken are the same (those in Algorithm 1's order)."""
     from .pipeline import candidate_grasps
 
     out: list[CandidateRun] = []
@@ -147,10 +150,10 @@ def prepare_candidates(run, obj, k: int, *, progress=None) -> tuple[list[Candida
     grasps: list = []
     want = k
     while True:  # Algorithm 1's next best, as many as are still missing (up to _LOOK_AHEAD * k in all)
-        more = candidate_grasps(run, obj, want)
+        more = candidate_grasps(run, obj, want, mapper=None if pool is None else pool.map)
         fresh = list(enumerate(more))[len(grasps):]
         grasps = more
-        if _take(run, obj, fresh, k, out, skipped, reference_of(out), progress) or len(more) < want \
+        if _take(run, obj, fresh, k, out, skipped, reference_of(out), progress, pool) or len(more) < want \
                 or want >= _LOOK_AHEAD * k:
             break
         want = min(_LOOK_AHEAD * k, want + 2 * (k - len(out)))
@@ -165,29 +168,54 @@ def reference_of(cands: list[CandidateRun]):
     return cands[0].contacts if cands else None
 
 
-def _take(run, obj, grasps, k, out, skipped, reference, progress) -> bool:
-    """Plan the hand and the arm for each (synthesis rank, Grasp) until ``k`` are reachable; True then."""
+def _take(run, obj, grasps, k, out, skipped, reference, progress, pool=None) -> bool:
+    """Plan the hand and the arm for each (synthesis rank, Grasp) in order until ``k`` are reachable;
+    True then. One by one until the first reachable one fixes the finger order, then the rest at once
+    on ``pool``'s workers (when given), taken in order."""
     from ..sim.body import finger_order
-    from .pipeline import plan_arm, plan_hand
 
-    for n, g in grasps:
-        if len(out) >= k:
-            return True
+    grasps = list(grasps)
+    while grasps and len(out) < k:
+        if reference is not None and pool is not None:   # as many at once as are still missing
+            chunk, grasps = grasps[:k - len(out)], grasps[k - len(out):]
+            todo = []
+            for n, g in chunk:
+                order = finger_order(reference, _contacts(g))
+                todo.append((n, _reordered(g, order) if order != (0, 1, 2) else g, order))
+            plans = pool.map(plan_candidate, [(run, obj, g) for _n, g, _o in todo])
+            for (n, g, order), plan in zip(todo, plans):
+                _add(out, skipped, n, g, order, plan, k, progress)
+            continue
+        n, g = grasps.pop(0)
         order = (0, 1, 2) if reference is None else finger_order(reference, _contacts(g))
         if order != (0, 1, 2):
             g = _reordered(g, order)
-        try:
-            hand = plan_hand(run, obj, g)
-            arm = plan_arm(run, obj, hand)
-        except InputError as exc:
-            skipped.append({"synthesis_rank": n, "indices": list(g.indices), "reason": exc.message})
-            continue
-        if reference is None:
-            reference = _contacts(g)
-        out.append(CandidateRun(len(out), n, g, order, hand, arm))
-        if progress:
-            progress(f"candidate {len(out)}/{k}")
+        _add(out, skipped, n, g, order, plan_candidate(run, obj, g), k, progress)
+        if out:
+            reference = reference_of(out)
     return len(out) >= k
+
+
+def plan_candidate(run, obj, g) -> tuple:
+    """The hand pregrasp and arm plan of one candidate: (HandPregrasp, ArmPlan, None), or (None, None,
+    the reason) when the hand or the arm cannot reach it. Runs in this process or in a worker."""
+    from .pipeline import plan_arm, plan_hand
+
+    try:
+        hand = plan_hand(run, obj, g)
+        return hand, plan_arm(run, obj, hand), None
+    except InputError as exc:
+        return None, None, exc.message
+
+
+def _add(out, skipped, n, g, order, plan, k, progress) -> None:
+    hand, arm, reason = plan
+    if reason is not None:
+        skipped.append({"synthesis_rank": n, "indices": list(g.indices), "reason": reason})
+        return
+    out.append(CandidateRun(len(out), n, g, order, hand, arm))
+    if progress:
+        progress(f"candidate {len(out)}/{k}")
 
 
 def _contacts(g):
@@ -284,14 +312,41 @@ def close_job(index, case, fmu, contacts, parameters, closing, quasistatic, meth
         return index, case, None, f"{type(exc).__name__}: {exc}", time.perf_counter() - t0
 
 
-def run_closings(jobs: list[tuple], *, workers: int, executor: str = "local") -> list[tuple]:
-    """Every job of :func:`closing_jobs` through :func:`close_job`: on the batch executors with
-    ``workers`` processes, or in this process with one."""
-    if workers <= 1:
+def run_closings(jobs: list[tuple], *, workers: int, executor: str = "local", pool=None) -> list[tuple]:
+    """Every job of :func:`closing_jobs` through :func:`close_job`: on ``pool`` (an open
+    :class:`orchestrator.run.batch.LocalPool`), on the batch executors with ``workers`` processes, or in
+    this process with one."""
+    if workers <= 1 and pool is None:
         return [close_job(*job) for job in jobs]
     from .batch import map_tasks
 
-    return map_tasks(close_job, jobs, jobs=workers, executor=executor)
+    return map_tasks(close_job, jobs, jobs=workers, executor=executor, pool=pool)
+
+
+def warm_worker() -> None:
+    """A ranking worker's start: import what planning and closing need, while the parent runs Algorithm 1."""
+    import fmpy.fmi3  # noqa: F401
+    import scipy.optimize  # noqa: F401
+    import scipy.sparse.linalg  # noqa: F401
+
+    from ..kinematics import hand_pregrasp, trajectory  # noqa: F401
+    from ..sim import closing, quasistatic  # noqa: F401
+    from . import pipeline  # noqa: F401
+
+
+def worker_pool(synthesis):
+    """The ranking's workers: a started :class:`orchestrator.run.batch.LocalPool` of
+    ``synthesis.rank_workers`` processes for the local executor with more than one worker, else None
+    (one worker closes in this process; dask brings its own)."""
+    import contextlib
+
+    if synthesis.rank_workers <= 1 or synthesis.rank_executor != "local":
+        return contextlib.nullcontext(None)
+    from .batch import LocalPool
+
+    pool = LocalPool(synthesis.rank_workers)
+    pool.start(warm_worker)
+    return pool
 
 
 # --------------------------------------------------------------------------------------- criterion
@@ -410,17 +465,18 @@ def rank_candidates(run, obj, *, progress=None, timings: dict | None = None) -> 
         return now
 
     t0 = time.perf_counter()
-    say("candidates")
-    cands, skipped = prepare_candidates(run, obj, s.candidates)
-    t0 = tick("candidates", t0)
-    check_shared_body(run, obj, cands)
-    say("fmu")
-    fmu = shared_body(run, obj, cands)
-    t0 = tick("fmu", t0)
-    say("closing")
-    jobs = closing_jobs(run, obj, cands, fmu, robustness=s.rank_robustness)
-    outcomes = run_closings(jobs, workers=s.rank_workers, executor=s.rank_executor)
-    t0 = tick("closings", t0)
+    with worker_pool(s) as pool:   # one set of workers plans the candidates and closes them
+        say("candidates")
+        cands, skipped = prepare_candidates(run, obj, s.candidates, pool=pool)
+        t0 = tick("candidates", t0)
+        check_shared_body(run, obj, cands)
+        say("fmu")
+        fmu = shared_body(run, obj, cands)
+        t0 = tick("fmu", t0)
+        say("closing")
+        jobs = closing_jobs(run, obj, cands, fmu, robustness=s.rank_robustness)
+        outcomes = run_closings(jobs, workers=s.rank_workers, executor=s.rank_executor, pool=pool)
+        t0 = tick("closings", t0)
     collect(cands, outcomes, run.body_parameters, fmu, s.rank_robustness)
     chosen, why = choose(cands, s.rank_robustness)
     rk = Ranking(cands, skipped, fmu, chosen, why, s.rank_robustness, s.rank_workers, s.rank_executor, dict(t))
