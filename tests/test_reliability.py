@@ -280,9 +280,12 @@ def _alive(pids: set[int]) -> set[int]:
 
 def _start_batch(tmp_path: Path) -> tuple[subprocess.Popen, Path]:
     (tmp_path / "sweep.yaml").write_text(BATCH_SCENARIO)
+    # SIGINT at its default in the batch, as in a terminal: a suite started in the background (`pytest &`)
+    # has SIGINT ignored, and an ignored SIGINT stays ignored in Python children
     proc = subprocess.Popen([PY, "-m", "orchestrator.cli", "batch", "sweep.yaml", "--jobs", "2", "--out", "res",
                              "--no-progress"], cwd=tmp_path, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-                            env={**os.environ, "PYTHONPATH": str(REPO)})
+                            env={**os.environ, "PYTHONPATH": str(REPO)},
+                            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
     return proc, tmp_path / "res"
 
 
