@@ -12,6 +12,7 @@ from orchestrator.sim.closing import G, close_grasp
 from orchestrator.sim.options import ClosingOptions
 from orchestrator.sim.body import body_fmu
 from orchestrator.grasp.liftable import paper_grasp
+from orchestrator.run.committed import SCENARIO_BODIES
 
 OPTIONS = ClosingOptions(end_time=5.0)
 REPO = Path(__file__).resolve().parent.parent
@@ -36,7 +37,7 @@ def test_committed_fmu_is_reused_without_a_build(cube):
     assert fmu.path.parent.name == "fmus"
 
 
-@pytest.mark.parametrize("name", ["GraspBodyPeanut", "GraspBodyCylinderRanked"])
+@pytest.mark.parametrize("name", sorted(SCENARIO_BODIES))
 def test_committed_scenario_bodies_match_their_scenarios(name):
     """fmus/<name>.fmu (orchestrator/run/committed.py) was built from the Modelica text that its bundled
     scenario's run generates now, so the run finds it (no build) and reads its candidates."""

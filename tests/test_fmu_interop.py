@@ -238,7 +238,7 @@ def test_identifiers_and_tokens_are_distinct(extracted):
 
     bodies = {model_identifier_for("SoftGrasp.GraspBody", digest=build_info(FMUS / f"{n}.fmu")["source_sha256"])
               for n in COMMITTED_BODIES}
-    assert len(bodies) == len(COMMITTED_BODIES) == 5
+    assert len(bodies) == len(COMMITTED_BODIES) == 7
     assert md_root(extracted("GraspBodySmall")).find("CoSimulation").get("modelIdentifier") not in bodies
 
 

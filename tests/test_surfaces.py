@@ -19,7 +19,8 @@ whose text names the defect and where it is. Bounds, and why:
 About 75 s on 2 cores (each mesh is one fTetWild process of 1-4 runs of about 1 s) without the slow
 test: two of the set through `softgrasp run` (object.mesh) to a stable lift check, the noisy
 scan-like sphere (13 g, settled from one node onto three) and the concave star prism (3 g, straight
-paths); each builds its body FMU on the first run (4-8 min of CPU, then cached under .cache/fmus/).
+paths), as the bundled scenarios scenarios/noisy_sphere.yaml and scenarios/star_prism.yaml, whose bodies are
+committed (a build of 4-8 min of CPU each where the generated text differs).
 """
 
 from __future__ import annotations
@@ -359,36 +360,39 @@ def test_deterministic():
     assert again.content_hash() == mesh.content_hash()
 
 
-#: two of the set through `softgrasp run`: file -> the scenario's settings besides the mesh (modest node
-#: counts: each is a body build). The star at 150 nodes: the hand reaches Algorithm 1's grasp on the
-#: points a fingertip fits (the inner corners are out); straight paths: on the motors' oblique paths two
-#: of its fingers slide at the friction limit and the quasi-static path finds no equilibrium for the
-#: 3 g star (issue 15).
-RUNS = {
-    "noisy_sphere.ply": {"object": {"nodes": 150}},
-    "star_prism.stl": {"object": {"nodes": 150}, "simulation": {"paths": "straight"}},
-}
+#: two of the set through `softgrasp run`, as the bundled scenarios of the same files (scenarios/<stem>.yaml:
+#: scenarios/meshes/ holds copies of these surfaces; modest node counts, each is a body, committed in fmus/ by
+#: orchestrator/run/committed.py). The star at 150 nodes: the hand reaches Algorithm 1's grasp on the points a
+#: fingertip fits (the inner corners are out); straight paths: on the motors' oblique paths two of its fingers
+#: slide at the friction limit and the quasi-static path finds no equilibrium for the 3 g star (issue 15).
+RUNS = ["noisy_sphere.ply", "star_prism.stl"]
+
+
+def test_bundled_surface_scenarios_mesh_these_files():
+    """The bundled scenarios of RUNS read byte-identical copies of the test surfaces, with the settings the
+    test runs below describe (paper foam, density 50 kg/m^3, on the table at (700, 0) mm, 150 nodes)."""
+    from orchestrator.run.scenario import load_scenario
+
+    for name in RUNS:
+        stem = Path(name).stem
+        scn = load_scenario(ROOT / "scenarios" / f"{stem}.yaml")
+        assert (ROOT / "scenarios" / "meshes" / name).read_bytes() == (SURFACES / name).read_bytes()
+        assert Path(scn.object.mesh).name == name and scn.object.nodes == 150
+        assert scn.material.E == pytest.approx(4.928e6) and scn.object.density == pytest.approx(50.0)
 
 
 @pytest.fixture(scope="session")
 def surface_run(tmp_path_factory):
-    """surface_run(file) -> (exit code, result folder) of `softgrasp run` on a scenario of that test
-    surface (paper foam, density 50 kg/m^3, on the table at (700, 0) mm), run once per session."""
-    import yaml
-
+    """surface_run(file) -> (exit code, result folder) of `softgrasp run scenarios/<stem>.yaml`, run once per
+    session. The bodies are committed (fmus/GraspBodyNoisySphere.fmu, fmus/GraspBodyStarPrism.fmu); where
+    the generated text differs, the first run builds them into the cache (4-8 min of CPU each)."""
     done: dict = {}
     root = tmp_path_factory.mktemp("surface_runs")
 
     def run(name: str):
         if name not in done:
             stem = Path(name).stem
-            scenario = {"name": stem, "object": {"mesh": str(SURFACES / name), "pose": {"xyz_mm": [700, 0, 40]}},
-                        "material": {"E": "4.928 MPa", "nu": 0.39, "mu": 0.5}}
-            for section, values in RUNS[name].items():
-                scenario.setdefault(section, {}).update(values)
-            path = root / f"{stem}.yaml"
-            path.write_text(yaml.safe_dump(scenario))
-            code = cli.main(["run", str(path), "--out", str(root / "results"), "--quiet"])
+            code = cli.main(["run", str(ROOT / "scenarios" / f"{stem}.yaml"), "--out", str(root / "results"), "--quiet"])
             done[name] = (code, root / "results" / stem)
         return done[name]
 
@@ -396,7 +400,7 @@ def surface_run(tmp_path_factory):
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("name", list(RUNS))
+@pytest.mark.parametrize("name", RUNS)
 def test_surface_runs_to_a_stable_lift_check(surface_run, name):
     """Issue 14: two test surfaces through `softgrasp run` to a stable lift check. The quasi-static
     closing reaches static equilibrium (largest node force imbalance below 1e-6 of the weight) without

@@ -16,7 +16,8 @@ from ..paths import FMU_DIR, SCENARIOS_DIR
 
 #: committed FMU name -> bundled scenario (its single grasp, or with ``synthesis.rank_by: closing`` the
 #: shared body of its candidates)
-SCENARIO_BODIES = {"GraspBodyPeanut": "peanut.yaml", "GraspBodyCylinderRanked": "cylinder_ranked.yaml"}
+SCENARIO_BODIES = {"GraspBodyPeanut": "peanut.yaml", "GraspBodyCylinderRanked": "cylinder_ranked.yaml",
+                   "GraspBodyNoisySphere": "noisy_sphere.yaml", "GraspBodyStarPrism": "star_prism.yaml"}
 
 
 def scenario_body_inputs(name: str):
