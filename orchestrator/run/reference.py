@@ -97,8 +97,11 @@ search of the execution, about 6-10 minutes), `sphere.yaml`,
 `cylinder.yaml` (with `hand_reach`; the committed `fmus/GraspBodyCylinder.fmu`, about 80 s),
 `trilobe.yaml` (a user mesh with concave lobes, `meshes/trilobe.stl`; its body FMU is built on the
 first run, about 3 min in all), `peanut.yaml` (a rounded user mesh on a single lowest node,
-`meshes/peanut.stl`, up to the arm stage: its closing reaches no static equilibrium yet) and
-`cube_sweep.yaml` (2 x 2 sweep of E and mu).
+`meshes/peanut.stl`: the run first turns it onto its resting pose), `noisy_sphere.yaml` (a scan-like
+PLY, `meshes/noisy_sphere.ply`), `star_prism.yaml` (a concave star, `meshes/star_prism.stl`, straight
+paths) - the last three with committed bodies (`fmus/GraspBodyPeanut.fmu`, `GraspBodyNoisySphere.fmu`,
+`GraspBodyStarPrism.fmu`), seconds each -, `cylinder_ranked.yaml` (the grasp ranked by the closing of
+8 candidates on 2 workers, its shared body committed) and `cube_sweep.yaml` (2 x 2 sweep of E and mu).
 
 ## Units
 
