@@ -15,16 +15,16 @@ from fmpy.validation import validate_fmu
 from orchestrator.fmu.cosim import FMUModel, simulate_cs, simulate_me
 from orchestrator.errors import FMUError
 
-from orchestrator.run.committed import SCENARIO_BODIES
-
 from conftest import CURRENT_FMUS
 
 FMUS = sorted((Path(__file__).resolve().parent.parent / "fmus").glob("*.fmu"))
-#: the ones simulated and rebuilt from sources below (minutes per body): all but the bundled scenarios'
-#: bodies (orchestrator/run/committed.py), which are of the same generator and post-processor as the paper
-#: bodies checked here; they are validated and checked standing alone above like every FMU, and simulate
-#: in their scenarios' tests (test_closing's peanut, test_ranking's shared body)
-SIMULATED = [p for p in FMUS if p.stem not in SCENARIO_BODIES]
+#: the ones simulated in CS and ME and rebuilt from sources below (minutes per body): the library models and
+#: one grasp body, the paper cube. Every committed body is of the same generator and post-processor and is
+#: validated and checked standing alone above; the sphere's and the cylinder's run in both interfaces in
+#: tests/test_quasistatic.py (ME: the quasi-static closing, against the dynamic CS closing of the same
+#: body), the bundled scenarios' in their scenarios' tests; every build compiles a body's sources/ with gcc
+#: (fmu/build.py). 7-8 min of the suite were these checks repeated on the two larger paper bodies.
+SIMULATED = [p for p in FMUS if not p.stem.startswith("GraspBody") or p.stem == "GraspBodyCube"]
 
 # A smooth open-loop input per model family; CS holds inputs over a step, ME interpolates them.
 def _inputs(model):
