@@ -201,7 +201,10 @@ def test_a_local_pool_keeps_its_workers_across_maps():
         with pytest.raises(ValueError, match="math domain error"):
             pool.map(math.sqrt, [(4.0,), (-1.0,)])
         third = set(pool.map(os.getpid, [()] * 6))
-    assert first == second == third and os.getpid() not in first and 1 <= len(first) <= 2
+    # kept: the three maps ran on at most the pool's two processes (a pool per map would show up to six);
+    # which of them took a map's tasks depends on scheduling (one may still be starting)
+    pids = first | second | third
+    assert 1 <= len(pids) <= 2 and os.getpid() not in pids
 
 
 def test_shared_body_facets_are_the_union_of_the_candidates(cylinder_candidates):
